@@ -1,0 +1,62 @@
+"""What every command line of the project shares: one-line errors, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from typing import NoReturn
+
+
+class UsageError(Exception):
+    """A command-line argument is invalid; the message names it."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An ``argparse`` parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def run_main(
+    prog: str,
+    main: Callable[[Sequence[str] | None], int],
+    argv: Sequence[str] | None,
+    expected: tuple[type[BaseException], ...],
+) -> int:
+    """Run ``main``; report the ``expected`` errors (and usage errors) as one line.
+
+    Returns the exit status: that of ``main``, 2 for a usage error, 1 for an
+    expected error. Anything else is a bug and keeps its traceback.
+    """
+    try:
+        return main(argv)
+    except UsageError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except expected as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+def parse_corner_values(items: Sequence[str], what: str) -> dict[str, float]:
+    """Parse ``["fl=30", "rr=10"]`` or ``["fl=30,rr=10"]`` into ``{"fl": 30.0, "rr": 10.0}``."""
+    out: dict[str, float] = {}
+    for item in items:
+        for part in item.split(","):
+            name, sep, value = part.partition("=")
+            name = name.strip().lower()
+            if not sep or name not in ("fl", "fr", "rl", "rr"):
+                raise UsageError(
+                    f"{what} takes WHEEL=VALUE with WHEEL in fl, fr, rl, rr; got {part!r}"
+                )
+            try:
+                out[name] = float(value)
+            except ValueError:
+                raise UsageError(f"{what}: {value!r} is not a number (in {part!r})") from None
+    return out

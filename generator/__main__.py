@@ -1,0 +1,91 @@
+"""Command line of the simulator: ``python -m generator {modes,simulate} ...``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+
+from features.cli_support import ArgumentParser, parse_corner_values, run_main
+from features.errors import FeaturesError
+from features.recording import Recording, write_recording
+from generator import presets
+from generator.modal import modal_analysis
+from generator.params import ParameterError, VehicleParams
+from generator.simulate import simulate_drive
+
+PROG = "python -m generator"
+
+
+def _parser() -> ArgumentParser:
+    parser = ArgumentParser(prog=PROG, description="7-DOF full-vehicle simulator.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
+
+    def vehicle_args(p: ArgumentParser) -> None:
+        p.add_argument("--preset", default="paper", choices=sorted(presets.PRESETS))
+        p.add_argument(
+            "--deflate",
+            action="append",
+            default=[],
+            metavar="WHEEL=PCT",
+            help="tyre pressure loss in percent of nominal, e.g. fl=30 (repeatable)",
+        )
+
+    modes = sub.add_parser("modes", help="modal table of the vehicle model")
+    vehicle_args(modes)
+    modes.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    sim = sub.add_parser("simulate", help="simulate a drive and write it as a recording CSV")
+    vehicle_args(sim)
+    sim.add_argument("--speed-kmh", type=float, default=40.0)
+    sim.add_argument("--road", default="B", help="ISO 8608 road class A-H")
+    sim.add_argument("--duration-s", type=float, default=120.0)
+    sim.add_argument("--fs", type=float, default=200.0, help="sample rate (Hz)")
+    sim.add_argument("--noise", type=float, default=0.0, help="noise std / channel RMS")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
+    return parser
+
+
+def _vehicle(args) -> VehicleParams:
+    return presets.preset(args.preset).with_deflation(
+        parse_corner_values(args.deflate, "--deflate")
+    )
+
+
+def _modes(args) -> int:
+    modes = modal_analysis(_vehicle(args))
+    if args.json:
+        print(json.dumps({"modes": [mode.to_dict() for mode in modes]}, indent=2))
+        return 0
+    print(f"{'mode':10s} {'f_hz':>8s} {'f_undamped_hz':>14s} {'zeta':>7s}   shape fl/fr/rl/rr")
+    for mode in modes:
+        shape = " ".join(f"{v:+.3f}" for v in mode.shape.values())
+        freqs = f"{mode.f_hz:8.4f} {mode.f_undamped_hz:14.4f}"
+        print(f"{mode.label:10s} {freqs} {mode.zeta:7.4f}   {shape}")
+    return 0
+
+
+def _simulate(args) -> int:
+    drive = simulate_drive(
+        _vehicle(args),
+        speed_kmh=args.speed_kmh,
+        road_class=args.road,
+        duration_s=args.duration_s,
+        fs_hz=args.fs,
+        noise=args.noise,
+        seed=args.seed,
+    )
+    write_recording(Recording(acc=drive.acc, fs_hz=drive.fs_hz), args.out)
+    print(f"wrote {args.out}: {drive.acc.shape[0]} samples at {drive.fs_hz:g} Hz", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    args = _parser().parse_args(argv)
+    return {"modes": _modes, "simulate": _simulate}[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(PROG, main, None, (ParameterError, FeaturesError, OSError)))

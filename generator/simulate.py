@@ -1,0 +1,373 @@
+"""Exact, fast simulation of the linear vehicle on sampled road inputs.
+
+Discretisation
+--------------
+Between samples the road height is taken as piecewise linear (first-order
+hold, as ``scipy.signal.lsim`` does), and the model uses the realisation whose
+only input is the road height (``inputs="road_disp"`` in
+:func:`generator.model.state_space`), so the road velocity is the derivative of
+that same piecewise-linear height: displacement and velocity are treated
+consistently. For a piecewise-linear input the discrete recursion below is the
+exact solution of the differential equations at the sample instants; no Euler
+or Runge-Kutta error is made.
+
+In the modal coordinates ``eta = V^-1 x`` of the continuous system every mode
+``lambda`` evolves on its own::
+
+    eta[k+1] = E eta[k] + g0 (b u[k]) + g1 (b u[k+1]),   E = exp(lambda h),
+    g1 = (E - 1 - lambda h) / (lambda^2 h),   g0 = (E - 1) / lambda - g1,
+
+which is a first-order complex IIR filter, run by ``scipy.signal.lfilter`` in
+compiled code. Outputs are ``y = Re(C V eta) + D u``. This is what makes the
+simulator 10-100x faster than ``lsim``, which steps the full 14-state system.
+
+Stationary start, computed in the frequency domain
+--------------------------------------------------
+Spectral road profiles are periodic over the drive, so the simulator starts the
+car in the periodic steady state of that road: the record is statistically
+stationary from its first sample, with no transient to discard. The periodic
+steady state of the recursion above is a circular convolution, so for drives
+it is evaluated with FFTs: ``Y(f) = H_d(exp(2j pi f dt)) Z(f)``, where ``H_d`` is
+the transfer function of the same discrete recursion (:func:`frequency_response`)
+and ``Z`` the road spectra that the road generator makes anyway. This equals
+``run(..., periodic=True)`` to rounding (a test checks it) at a fraction of the
+cost: about one small matrix product and one inverse FFT per channel and drive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import lfilter
+
+from generator.model import StateSpace, state_space
+from generator.params import CORNERS, ParameterError, VehicleParams
+from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights, unit_phasors
+
+
+@dataclass(frozen=True)
+class ModalDiscretisation:
+    """Exact first-order-hold discretisation of a state-space model in modal form.
+
+    Attributes
+    ----------
+    dt_s : float
+        Sample interval (s).
+    decay : ndarray, shape (r,)
+        ``exp(lambda dt)`` of the retained eigenvalues (one per conjugate pair).
+    in_now, in_next : ndarray, shape (r, m)
+        Modal input weights of the current and the next input sample.
+    out : ndarray, shape (p, r)
+        Output weights (conjugate pairs counted twice), ``y = Re(out @ eta) + D u``.
+    feed_vel : ndarray, shape (p, m)
+        Feedthrough of the input rate, ``D_vel`` of :class:`~generator.model.StateSpace`
+        (zero when the model has none).
+    feed : ndarray, shape (p, m)
+        Direct feedthrough ``D``.
+    to_modal : ndarray, shape (r, n)
+        Rows of ``V^-1`` of the retained modes, for initial states.
+    """
+
+    dt_s: float
+    decay: np.ndarray
+    in_now: np.ndarray
+    in_next: np.ndarray
+    out: np.ndarray
+    feed: np.ndarray
+    feed_vel: np.ndarray
+    to_modal: np.ndarray
+
+
+def discretise(ss: StateSpace, dt_s: float) -> ModalDiscretisation:
+    """Exact first-order-hold discretisation of ``ss`` at step ``dt_s`` (s)."""
+    if not (np.isfinite(dt_s) and dt_s > 0):
+        raise ParameterError(f"the time step must be positive, got {dt_s}")
+    lam, vec = np.linalg.eig(ss.A)
+    inv = np.linalg.inv(vec)
+    # Keep one eigenvalue of each complex-conjugate pair (weight 2) and every real one.
+    keep = lam.imag >= 0
+    weight = np.where(lam.imag > 0, 2.0, 1.0)[keep]
+    lam, vec, inv = lam[keep], vec[:, keep], inv[keep]
+    z = lam * dt_s
+    em1 = np.expm1(z)
+    g1 = (em1 - z) / (z * lam)
+    g0 = em1 / lam - g1
+    b = inv @ ss.B
+    return ModalDiscretisation(
+        dt_s=float(dt_s),
+        decay=np.exp(z),
+        in_now=g0[:, None] * b,
+        in_next=g1[:, None] * b,
+        out=(ss.C @ vec) * weight[None, :],
+        feed=ss.D,
+        feed_vel=np.zeros_like(ss.D) if ss.D_vel is None else ss.D_vel,
+        to_modal=inv,
+    )
+
+
+def run(
+    disc: ModalDiscretisation,
+    u: np.ndarray,
+    x0: np.ndarray | None = None,
+    periodic: bool = False,
+) -> np.ndarray:
+    """Response of a discretised system to sampled inputs.
+
+    Parameters
+    ----------
+    disc : ModalDiscretisation
+        The system.
+    u : ndarray, shape ([batch,] n, m)
+        Inputs at the sample instants, linear in between.
+    x0 : ndarray, shape (n_states,), optional
+        Initial state (zero by default). Ignored when ``periodic``.
+    periodic : bool
+        Treat ``u`` as one period of a periodic input (``u[n] = u[0]``) and start
+        from the periodic steady state.
+
+    Returns
+    -------
+    ndarray, shape ([batch,] n, p)
+        Outputs at the sample instants.
+    """
+    u = np.asarray(u, dtype=float)
+    single = u.ndim == 2
+    if single:
+        u = u[None]
+    n = u.shape[1]
+    u_next = np.roll(u, -1, axis=1) if periodic else u[:, 1:]
+    forcing = u[:, : u_next.shape[1]] @ disc.in_now.T + u_next @ disc.in_next.T  # (b, n', r)
+    eta = np.empty((u.shape[0], n, disc.decay.size), dtype=complex)
+    for r, e in enumerate(disc.decay):
+        seq = np.zeros((u.shape[0], forcing.shape[1] + 1), dtype=complex)
+        seq[:, 1:] = forcing[:, :, r]
+        if not periodic and x0 is not None:
+            seq[:, 0] = disc.to_modal[r] @ x0
+        resp = lfilter([1.0], [1.0, -e], seq, axis=1)
+        if periodic:
+            # eta = zero-state response + e^k eta0, with eta0 = e^n eta0 + resp[n].
+            eta0 = resp[:, n] / (1.0 - e**n)
+            resp = resp[:, :n] + eta0[:, None] * e ** np.arange(n)[None, :]
+        eta[:, :, r] = resp[:, :n]
+    y = (eta @ disc.out.T).real + u @ disc.feed.T
+    return y[0] if single else y
+
+
+def frequency_response(disc: ModalDiscretisation, f_hz: np.ndarray) -> np.ndarray:
+    """Transfer function of the discrete recursion at ``exp(2j pi f dt)``, shape (nf, p, m).
+
+    Every continuous mode contributes ``(a + b q) / (q - E)`` with ``q = exp(2j pi
+    f dt)``; the retained half of each conjugate pair also stands for its partner,
+    whose term is the complex conjugate evaluated at ``conj(q)``.
+    """
+    q = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * disc.dt_s)[:, None, None]
+    half = disc.out / 2.0  # (p, r)
+    a, b, e = disc.in_now[None], disc.in_next[None], disc.decay[None, :, None]
+    term = (a + b * q) / (q - e)  # (nf, r, m)
+    term_conj = (a.conj() + b.conj() * q) / (q - e.conj())
+    return (
+        np.einsum("pr,frm->fpm", half, term)
+        + np.einsum("pr,frm->fpm", half.conj(), term_conj)
+        + disc.feed[None]
+    )
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Accelerometers on the four body corners.
+
+    Parameters
+    ----------
+    fs_hz : float
+        Sample rate (Hz).
+    noise : float
+        Additive white noise, standard deviation as a fraction of each channel's
+        RMS (-): 0.01 is the "1 % sensor noise" of the accuracy targets.
+    gain : 4-tuple of float
+        Per-channel gain (-), 1 for a perfectly calibrated sensor.
+    """
+
+    fs_hz: float = 200.0
+    noise: float = 0.0
+    gain: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.fs_hz) and self.fs_hz > 0):
+            raise ParameterError(f"fs_hz must be positive, got {self.fs_hz}")
+        if not (np.isfinite(self.noise) and self.noise >= 0):
+            raise ParameterError(f"noise must be >= 0, got {self.noise}")
+        if len(self.gain) != 4 or not all(np.isfinite(g) and g > 0 for g in self.gain):
+            raise ParameterError(f"gain needs 4 positive values, got {self.gain}")
+
+
+@dataclass(frozen=True)
+class Drive:
+    """A simulated drive.
+
+    Attributes
+    ----------
+    acc : ndarray, shape (n, 4)
+        Measured body-corner vertical accelerations (m/s^2), fl, fr, rl, rr,
+        sensor gain and noise included.
+    fs_hz : float
+        Sample rate (Hz).
+    outputs : dict of str to ndarray (n, 4)
+        Noise-free model outputs asked for, by name (``body_acc`` m/s^2,
+        ``wheel_acc`` m/s^2, ``susp_defl`` m).
+    road_m : ndarray, shape (n, 4) or None
+        Road height under each tyre (m), when asked for (``keep_road``).
+    """
+
+    acc: np.ndarray
+    fs_hz: float
+    outputs: dict[str, np.ndarray] = field(repr=False)
+    road_m: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Sample times from 0 (s)."""
+        return np.arange(self.acc.shape[0]) / self.fs_hz
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Channel names of :attr:`acc`."""
+        return CORNERS
+
+
+_CHUNK = 32  # drives per vectorised block: bounds memory at 60 s / 200 Hz to ~30 MB
+
+
+def _noise_spectra(
+    rng: np.random.Generator, spectra: np.ndarray, noise: float, n: int
+) -> np.ndarray:
+    """Real-FFT spectra of white sensor noise, std ``noise`` x each channel's RMS.
+
+    The noise is a random-phase multisine: every bin between DC and Nyquist has
+    the flat white-noise amplitude and a uniformly random phase (drawn in single
+    precision, like the road's), so its samples are Gaussian by the central limit
+    theorem and its periodogram is exactly flat. This is 5x cheaper than drawing
+    Gaussian samples and indistinguishable for identification.
+    """
+    # Parseval for a zero-mean real signal: rms^2 = 2 sum |Y_k|^2 / n^2.
+    rms = np.sqrt(2.0 * np.sum(np.abs(spectra) ** 2, axis=-1)) / n  # (chunk, channels)
+    out = unit_phasors(rng, spectra.shape) * (noise * rms * np.sqrt(n))[..., None]
+    out[..., 0] = 0.0
+    if n % 2 == 0:
+        out[..., -1] = 0.0
+    return out
+
+
+def _rng(seed: int | np.random.Generator) -> np.random.Generator:
+    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+
+def simulate_drives(
+    params: VehicleParams,
+    n_drives: int,
+    *,
+    road: RoadSpec | None = None,
+    sensors: SensorSpec | None = None,
+    duration_s: float = 60.0,
+    outputs: tuple[str, ...] = (),
+    keep_road: bool = False,
+    seed: int | np.random.Generator = 0,
+) -> list[Drive]:
+    """Simulate ``n_drives`` independent drives of one vehicle on one kind of road.
+
+    Parameters
+    ----------
+    params : VehicleParams
+        The vehicle, tyre pressures included.
+    n_drives : int
+        Number of drives (independent road realisations and sensor noise).
+    road : RoadSpec, optional
+        Road class and speed (class B at 40 km/h by default).
+    sensors : SensorSpec, optional
+        Sample rate, noise and gains (200 Hz, noise-free by default).
+    duration_s : float
+        Length of each drive (s).
+    outputs : tuple of str
+        Noise-free model outputs to return in :attr:`Drive.outputs` (any of
+        ``body_acc``, ``wheel_acc``, ``susp_defl``; see
+        :func:`generator.model.state_space`). The measured body accelerations
+        :attr:`Drive.acc` are always returned.
+    keep_road : bool
+        Also return the road heights under the tyres.
+    seed : int or numpy.random.Generator
+        All randomness (road phases, noise) comes from here.
+
+    Returns
+    -------
+    list of Drive
+    """
+    road = road or RoadSpec()
+    sensors = sensors or SensorSpec()
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise ParameterError(f"duration_s must be positive, got {duration_s}")
+    if n_drives < 1:
+        raise ParameterError(f"n_drives must be at least 1, got {n_drives}")
+    rng = _rng(seed)
+    names = ("body_acc", *[name for name in outputs if name != "body_acc"])
+    n = round(duration_s * sensors.fs_hz)
+    track_m = params.half_track_front_m + params.half_track_rear_m
+    weights = track_weights(road, n, sensors.fs_hz, params.wheelbase_m, track_m)
+    disc = discretise(state_space(params, outputs=names, inputs="road_disp"), 1.0 / sensors.fs_hz)
+    f = np.fft.rfftfreq(n, 1.0 / sensors.fs_hz)
+    h = frequency_response(disc, f) + disc.feed_vel[None] * (2j * np.pi * f)[:, None, None]
+    # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
+    g = np.ascontiguousarray((h @ weights).transpose(2, 1, 0))  # (2, p, nf)
+    gain = np.asarray(sensors.gain)[:, None]
+    drives = []
+    for first in range(0, n_drives, _CHUNK):
+        phasors = draw_phasors(rng, min(_CHUNK, n_drives - first), n)
+        spectra = g[0] * phasors[:, 0, None] + g[1] * phasors[:, 1, None]  # (chunk, p, nf)
+        measured = spectra[:, :4] * gain
+        if sensors.noise > 0:
+            measured += _noise_spectra(rng, measured, sensors.noise, n)
+        acc = np.fft.irfft(measured, n=n, axis=-1)
+        model = np.fft.irfft(spectra, n=n, axis=-1) if outputs else None
+        z = road_profiles(weights, phasors, n, sensors.fs_hz)[0] if keep_road else None
+        for k in range(acc.shape[0]):
+            groups = {}
+            if model is not None:
+                groups = {
+                    name: model[k, 4 * j : 4 * j + 4].T.copy() for j, name in enumerate(names)
+                }
+            drives.append(
+                Drive(
+                    acc=acc[k].T.copy(),
+                    fs_hz=sensors.fs_hz,
+                    outputs=groups,
+                    road_m=None if z is None else z[k].copy(),
+                )
+            )
+    return drives
+
+
+def simulate_drive(
+    params: VehicleParams,
+    *,
+    speed_kmh: float = 40.0,
+    road_class: str = "B",
+    duration_s: float = 60.0,
+    fs_hz: float = 200.0,
+    noise: float = 0.0,
+    gain: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+    outputs: tuple[str, ...] = (),
+    seed: int | np.random.Generator = 0,
+) -> Drive:
+    """Simulate one drive (a convenience wrapper of :func:`simulate_drives`).
+
+    Parameters are those of :class:`RoadSpec` and :class:`SensorSpec`, in km/h,
+    seconds and Hz; ``seed`` feeds every random draw.
+    """
+    return simulate_drives(
+        params,
+        1,
+        road=RoadSpec(road_class=road_class, speed_kmh=speed_kmh),
+        sensors=SensorSpec(fs_hz=fs_hz, noise=noise, gain=gain),
+        duration_s=duration_s,
+        outputs=outputs,
+        seed=seed,
+    )[0]

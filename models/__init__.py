@@ -1,0 +1,1 @@
+"""Learning: the torch classifier/regressor and the thresholded-SSI baseline."""

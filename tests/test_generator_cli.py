@@ -1,0 +1,77 @@
+"""``python -m generator``: the modal table and drive recordings."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import assert_one_line_error
+
+from features.recording import read_recording
+from generator import modes_by_label, presets, simulate_drive
+
+
+def test_modes_json_schema_and_values(cli):
+    result = cli("-m", "generator", "modes", "--preset", "paper", "--json")
+    assert result.returncode == 0, result.stderr
+    modes = json.loads(result.stdout)["modes"]
+    assert [m["f_hz"] for m in modes] == sorted(m["f_hz"] for m in modes)
+    bounce = next(m for m in modes if m["label"] == "bounce")
+    assert bounce["f_hz"] == pytest.approx(1.091, abs=1e-3)
+    assert bounce["f_undamped_hz"] == pytest.approx(1.079, abs=1e-3)
+    assert bounce["zeta"] == pytest.approx(0.213, abs=1e-3)
+    assert set(bounce["shape"]) == {"fl", "fr", "rl", "rr"}
+
+
+def test_modes_with_deflation_matches_library(cli):
+    result = cli("-m", "generator", "modes", "--deflate", "fl=30", "--deflate", "rr=10", "--json")
+    assert result.returncode == 0, result.stderr
+    modes = {m["label"]: m for m in json.loads(result.stdout)["modes"]}
+    ref = modes_by_label(presets.paper().with_deflation(fl=30, rr=10))
+    for label, mode in ref.items():
+        assert modes[label]["f_hz"] == pytest.approx(mode.f_hz, rel=1e-12)
+
+
+def test_modes_table_is_human_readable(cli):
+    result = cli("-m", "generator", "modes", "--preset", "table1")
+    assert result.returncode == 0
+    assert "bounce" in result.stdout and "wheel_rr" in result.stdout
+
+
+def test_simulate_writes_reproducible_recording(cli, tmp_path):
+    args = ["-m", "generator", "simulate", "--preset", "paper", "--speed-kmh", "40", "--road", "B"]
+    args += ["--duration-s", "30", "--fs", "200", "--deflate", "fl=30", "--noise", "0.01"]
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert cli(*args, "--seed", "0", "--out", str(a)).returncode == 0
+    assert cli(*args, "--seed", "0", "--out", str(b)).returncode == 0
+    assert a.read_bytes() == b.read_bytes()
+    assert a.read_text().splitlines()[0] == "time,fl,fr,rl,rr"
+    rec = read_recording(a)
+    assert rec.fs_hz == pytest.approx(200.0)
+    assert rec.acc.shape == (6000, 4)
+    ref = simulate_drive(
+        presets.paper().with_deflation(fl=30), duration_s=30, noise=0.01, seed=0
+    ).acc
+    np.testing.assert_allclose(rec.acc, ref, rtol=1e-8, atol=1e-9)
+    c = tmp_path / "c.csv"
+    assert cli(*args, "--seed", "1", "--out", str(c)).returncode == 0
+    assert c.read_bytes() != a.read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "fragments"),
+    [
+        (["modes", "--deflate", "fx=10"], ["--deflate", "fx=10"]),
+        (["modes", "--deflate", "fl=100"], ["deflation_pct[fl]"]),
+        (["modes", "--deflate", "fl=ten"], ["--deflate", "'ten'"]),
+        (["modes", "--preset", "sedan"], ["--preset", "sedan"]),
+        (["simulate", "--out", "x.csv", "--road", "Z"], ["road_class", "'Z'"]),
+        (["simulate", "--out", "x.csv", "--fs", "-5"], ["fs_hz"]),
+        (["simulate", "--out", "x.csv", "--duration-s", "0"], ["duration_s"]),
+        (["simulate", "--road", "A"], ["--out"]),
+        (["launch"], ["launch"]),
+    ],
+)
+def test_bad_arguments_give_one_line_errors(cli, tmp_path, args, fragments):
+    result = cli("-m", "generator", *args, cwd=tmp_path)
+    assert_one_line_error(result, *fragments)
+    assert not (tmp_path / "x.csv").exists()

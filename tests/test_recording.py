@@ -1,0 +1,76 @@
+"""Reading and writing the recording format."""
+
+import gzip
+
+import numpy as np
+import pytest
+
+from features.errors import RecordingError
+from features.recording import Recording, read_recording, write_recording
+
+
+def _recording(n=6000, fs=200.0, seed=0):
+    rng = np.random.default_rng(seed)
+    return Recording(acc=rng.standard_normal((n, 4)) * 0.1, fs_hz=fs)
+
+
+def test_round_trip_csv_and_gzip(tmp_path):
+    rec = _recording()
+    for name in ("r.csv", "r.csv.gz"):
+        write_recording(rec, tmp_path / name)
+        back = read_recording(tmp_path / name)
+        np.testing.assert_allclose(back.acc, rec.acc, rtol=1e-8)
+        assert back.fs_hz == pytest.approx(rec.fs_hz)
+    with gzip.open(tmp_path / "r.csv.gz", "rt") as fh:
+        assert fh.readline().strip() == "time,fl,fr,rl,rr"
+
+
+def test_reader_accepts_reordered_columns_bom_crlf_and_trailing_blank_lines(tmp_path):
+    rec = _recording()
+    write_recording(rec, tmp_path / "r.csv")
+    lines = (tmp_path / "r.csv").read_text().splitlines()
+    cols = [line.split(",") for line in lines]
+    order = [3, 0, 4, 2, 1]  # rl, time, rr, fr, fl
+    text = "\r\n".join(",".join(row[k] for k in order) for row in cols)
+    text = text.replace("rl,time,rr,fr,fl", "RL,Time,RR,Fr,FL", 1)
+    (tmp_path / "x.csv").write_bytes(b"\xef\xbb\xbf" + (text + "\r\n\r\n").encode())
+    back = read_recording(tmp_path / "x.csv")
+    np.testing.assert_allclose(back.acc, rec.acc, rtol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda a: a.__setitem__((100, 2), np.nan), "non-finite value in channel rl at sample 100"),
+        (lambda a: a.__setitem__((slice(None), 1), 0.3), "channel fr is constant"),
+    ],
+)
+def test_validation_refuses_bad_data(mutate, message):
+    rec = _recording()
+    acc = rec.acc.copy()
+    mutate(acc)
+    with pytest.raises(RecordingError, match=message):
+        Recording(acc=acc, fs_hz=200.0).validate()
+
+
+def test_validation_refuses_short_records_and_low_sample_rates():
+    with pytest.raises(RecordingError, match="SSI needs at least 20 s"):
+        _recording(n=2000).validate()
+    with pytest.raises(RecordingError, match="too low for the wheel-hop band"):
+        _recording(n=2000, fs=40.0).validate()
+
+
+def test_reader_refuses_missing_channel_and_bad_time(tmp_path):
+    (tmp_path / "a.csv").write_text("time,fl,fr,rl\n0,1,2,3\n0.005,1,2,3\n")
+    with pytest.raises(RecordingError, match="missing column 'rr'"):
+        read_recording(tmp_path / "a.csv")
+    (tmp_path / "b.csv").write_text("time,fl,fr,rl,rr\n0,1,2,3,4\n0,1,2,3,4\n")
+    with pytest.raises(RecordingError, match="increase strictly"):
+        read_recording(tmp_path / "b.csv")
+    with pytest.raises(RecordingError, match="no such file"):
+        read_recording(tmp_path / "missing.csv")
+
+
+def test_writer_is_atomic_and_leaves_no_temporary_files(tmp_path):
+    write_recording(_recording(), tmp_path / "out" / "r.csv")
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["r.csv"]

@@ -1,0 +1,161 @@
+"""The drive simulator against scipy's lsim, the model's transfer function, and statics."""
+
+import numpy as np
+import pytest
+import scipy.signal
+from scipy.signal import welch
+
+from generator import (
+    RoadSpec,
+    SensorSpec,
+    discretise,
+    presets,
+    run,
+    simulate_drive,
+    simulate_drives,
+)
+from generator.model import state_space
+from generator.simulate import frequency_response
+
+FS = 200.0
+
+
+def _lsim(ss, u, x0=None):
+    t = np.arange(u.shape[0]) / FS
+    return scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), u, t, X0=x0, interp=True)[1]
+
+
+def test_run_equals_lsim_for_random_inputs_and_initial_state():
+    ss = state_space(presets.paper(), outputs=("body_acc", "susp_defl"), inputs="road_disp")
+    rng = np.random.default_rng(0)
+    u = np.cumsum(rng.standard_normal((3000, 4)), axis=0) * 1e-3
+    x0 = rng.standard_normal(14) * 1e-3
+    y = run(discretise(ss, 1 / FS), u, x0=x0)
+    ref = _lsim(ss, u, x0)
+    scale = np.abs(ref).max(axis=0)
+    assert np.max(np.abs(y - ref) / scale) < 1e-8
+
+
+def test_drive_equals_lsim_in_the_periodic_steady_state():
+    # The drive starts in the periodic steady state of its (periodic) road: lsim from
+    # rest over two periods must agree with it over the second period, once the
+    # transient has decayed (bounce: exp(-zeta omega T) = exp(-1.45 * 20) ~ 3e-13).
+    params = presets.paper().with_deflation(fl=25)
+    drive = simulate_drives(
+        params, 1, duration_s=20, keep_road=True, outputs=("body_acc", "susp_defl"), seed=3
+    )[0]
+    ss = state_space(params, outputs=("body_acc", "susp_defl"), inputs="road_disp")
+    ref = _lsim(ss, np.tile(drive.road_m, (2, 1)))[drive.road_m.shape[0] :]
+    y = np.hstack([drive.outputs["body_acc"], drive.outputs["susp_defl"]])
+    scale = np.abs(ref).max(axis=0)
+    assert np.max(np.abs(y - ref) / scale) < 1e-8
+
+
+def test_displacement_only_realisation_has_the_papers_transfer_function():
+    # H_disp(s) must equal H_z(s) + s H_zdot(s) of the (z, z') input form.
+    params = presets.paper()
+    a = state_space(params, inputs="road_disp_vel")
+    b = state_space(params, inputs="road_disp")
+    for f in (0.5, 1.1, 10.7, 40.0):
+        s = 2j * np.pi * f
+        ha = a.C @ np.linalg.solve(s * np.eye(14) - a.A, a.B) + a.D
+        hb = b.C @ np.linalg.solve(s * np.eye(14) - b.A, b.B) + b.D
+        np.testing.assert_allclose(hb, ha[:, :4] + s * ha[:, 4:], rtol=1e-9, atol=1e-12)
+
+
+def test_discrete_frequency_response_matches_periodic_run():
+    ss = state_space(presets.paper(), inputs="road_disp")
+    disc = discretise(ss, 1 / FS)
+    n = 400
+    f = np.fft.rfftfreq(n, 1 / FS)
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((n, 4))
+    y_time = run(disc, u, periodic=True)
+    y_freq = np.fft.irfft(
+        np.einsum("fpm,mf->pf", frequency_response(disc, f), np.fft.rfft(u, axis=0).T), n=n
+    ).T
+    np.testing.assert_allclose(y_freq, y_time, atol=1e-10 * np.abs(y_time).max())
+
+
+def _continuous_psd(params, road, f):
+    """Body-acceleration PSD from the continuous transfer function and the road spectrum."""
+    ss = state_space(params, inputs="road_disp_vel")
+    track = params.half_track_front_m + params.half_track_rear_m
+    s_u = road.input_psd(f, params.wheelbase_m, track)
+    out = np.empty((f.size, 4))
+    for k, fk in enumerate(f):
+        s = 2j * np.pi * fk
+        h_all = ss.C @ np.linalg.solve(s * np.eye(14) - ss.A, ss.B) + ss.D
+        h = h_all[:, :4] + s * h_all[:, 4:]
+        out[k] = np.real(np.diag(h @ s_u[k] @ h.conj().T))
+    return out
+
+
+@pytest.mark.parametrize("speed", [40.0, 90.0])
+def test_body_acceleration_psd_matches_transfer_function_times_road_psd(speed):
+    params = presets.paper().with_deflation(rr=30)
+    road = RoadSpec(road_class="C", speed_kmh=speed)
+    drives = simulate_drives(params, 24, road=road, duration_s=60, seed=11)
+    f, p = welch(np.stack([d.acc for d in drives]), fs=FS, nperseg=1024, axis=1)
+    p = p.mean(axis=0)
+    # Compare band averages (+-0.3 Hz) around the body and wheel-hop modes.
+    # Statistics: 24 drives x 22 half-overlapping segments x ~3 bins: the estimate's
+    # relative standard error is ~3 %; the Hann window's smoothing of these broad
+    # (zeta > 0.2) peaks biases it by < 2 %. Tolerance 10 %.
+    for fc in (1.1, 1.3, 1.6, 4.0, 10.0, 11.4):
+        band = (f > fc - 0.3) & (f < fc + 0.3)
+        expected = _continuous_psd(params, road, f[band]).mean(axis=0)
+        measured = p[band].mean(axis=0)
+        np.testing.assert_allclose(measured, expected, rtol=0.10, err_msg=f"{fc} Hz")
+
+
+def test_constant_road_offset_gives_no_acceleration_at_steady_state():
+    params = presets.paper()
+    ss = state_space(params, outputs=("body_acc", "susp_defl"), inputs="road_disp")
+    u = np.full((4000, 4), 0.02)  # the car stands on a 2 cm plateau
+    y = run(discretise(ss, 1 / FS), u)
+    np.testing.assert_allclose(y[-1], 0.0, atol=1e-9)  # acc and deflection both settle to 0
+    one = np.zeros((4000, 4))
+    one[:, 0] = 0.02  # one wheel on a 2 cm block: body tilts, accelerations vanish
+    y = run(discretise(ss, 1 / FS), one)
+    np.testing.assert_allclose(y[-1, :4], 0.0, atol=1e-9)
+    assert abs(y[-1, 4]) > 1e-3  # a static deflection remains at that corner
+
+
+def test_same_seed_same_drive_and_different_seed_different_drive():
+    params = presets.paper()
+    a = simulate_drive(params, duration_s=5, noise=0.01, seed=7).acc
+    b = simulate_drive(params, duration_s=5, noise=0.01, seed=7).acc
+    c = simulate_drive(params, duration_s=5, noise=0.01, seed=8).acc
+    assert a.tobytes() == b.tobytes()
+    assert not np.allclose(a, c)
+
+
+def test_body_acceleration_magnitude_is_that_of_a_car():
+    # facts.md: body accelerations on class A-B roads at 40 km/h are of order 0.05-0.5 m/s^2.
+    rms = np.sqrt(np.mean(simulate_drive(presets.paper(), road_class="A", seed=0).acc ** 2))
+    assert 0.05 < rms < 0.5
+
+
+def test_noise_and_gain_are_applied_per_channel():
+    params = presets.paper()
+    clean = simulate_drive(params, duration_s=10, seed=4).acc
+    gained = simulate_drives(
+        params, 1, duration_s=10, sensors=SensorSpec(gain=(1, 2, 1, 0.5)), seed=4
+    )[0].acc
+    np.testing.assert_allclose(gained, clean * [1, 2, 1, 0.5])
+    noisy = simulate_drive(params, duration_s=10, noise=0.1, seed=4).acc
+    ratio = np.std(noisy - clean, axis=0) / np.sqrt(np.mean(clean**2, axis=0))
+    np.testing.assert_allclose(ratio, 0.1, rtol=0.05)
+
+
+def test_rear_wheels_follow_front_track_delayed_by_wheelbase_over_speed():
+    params = presets.paper()
+    speed = 36.0  # 10 m/s: the 2.8 m wheelbase is 0.28 s = 56 samples
+    drive = simulate_drives(
+        params, 1, road=RoadSpec(speed_kmh=speed), duration_s=10, keep_road=True, seed=2
+    )[0]
+    z = drive.road_m
+    np.testing.assert_allclose(z[56:, 2], z[:-56, 0], atol=1e-12)
+    np.testing.assert_allclose(z[56:, 3], z[:-56, 1], atol=1e-12)
+    assert not np.allclose(z[:, 0], z[:, 1])
