@@ -6,6 +6,8 @@
 (2000, 4)
 """
 
+import gymnasium
+
 from generator import presets
 from generator.modal import LABELS, Mode, modal_analysis, modes_by_label
 from generator.model import matrices, state_space
@@ -14,6 +16,9 @@ from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights
 from generator.simulate import Drive, SensorSpec, discretise, run, simulate_drive, simulate_drives
 
 __version__ = "0.1.0"
+
+gymnasium.register(id="TyreFault-v0", entry_point="generator.env:TyreFaultEnv")
+gymnasium.register(id="TyreFaultOnline-v0", entry_point="generator.env:TyreFaultOnlineEnv")
 
 __all__ = [
     "CORNERS",

@@ -10,6 +10,7 @@ from features.cli_support import ArgumentParser, parse_corner_values, run_main
 from features.errors import FeaturesError
 from features.recording import Recording, write_recording
 from generator import presets
+from generator.dataset import STORES, DatasetConfig, generate, save
 from generator.modal import modal_analysis
 from generator.params import ParameterError, VehicleParams
 from generator.simulate import simulate_drive
@@ -44,6 +45,18 @@ def _parser() -> ArgumentParser:
     sim.add_argument("--noise", type=float, default=0.0, help="noise std / channel RMS")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
+
+    data = sub.add_parser("dataset", help="generate a dataset of randomised drives (.npz)")
+    data.add_argument("--episodes", type=int, required=True)
+    data.add_argument("--out", required=True, help="output .npz, written atomically")
+    data.add_argument("--seed", type=int, required=True, help="master seed of the split")
+    data.add_argument("--workers", type=int, default=1)
+    data.add_argument("--duration-s", type=float, default=60.0)
+    data.add_argument("--fs", type=float, default=200.0, help="sample rate (Hz)")
+    data.add_argument("--store", choices=STORES, default="features")
+    data.add_argument("--preset", default="paper", choices=sorted(presets.PRESETS))
+    data.add_argument("--backend", choices=("local", "dask"), default="local")
+    data.add_argument("--scheduler", help="address of a running Dask scheduler")
     return parser
 
 
@@ -81,10 +94,35 @@ def _simulate(args) -> int:
     return 0
 
 
+def _dataset(args) -> int:
+    from tqdm import tqdm
+
+    config = DatasetConfig(
+        episodes=args.episodes,
+        seed=args.seed,
+        duration_s=args.duration_s,
+        fs_hz=args.fs,
+        store=args.store,
+        preset=args.preset,
+    )
+    with tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr) as bar:
+        arrays = generate(
+            config,
+            workers=args.workers,
+            backend=args.backend,
+            scheduler=args.scheduler,
+            progress=bar.update,
+        )
+    save(arrays, args.out)
+    print(f"wrote {args.out}: {config.episodes} episodes", file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = _parser().parse_args(argv)
-    return {"modes": _modes, "simulate": _simulate}[args.command](args)
+    commands = {"modes": _modes, "simulate": _simulate, "dataset": _dataset}
+    return commands[args.command](args)
 
 
 if __name__ == "__main__":

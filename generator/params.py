@@ -101,7 +101,8 @@ class VehicleParams:
     nominal_pressure_bar : float
         Placard inflation pressure (bar).
     deflation_pct : 4-tuple of float
-        Pressure loss per tyre, percent of nominal, in [0, 100).
+        Pressure loss per tyre, percent of nominal, below 100; negative values
+        are over-inflation (healthy tyres scatter a few percent either way).
     tyre_law : MagicFormulaPressureLaw
         Pressure -> tyre stiffness/damping law (swappable: any object with
         ``stiffness_factor`` and ``damping_factor`` methods).
@@ -159,9 +160,9 @@ class VehicleParams:
                     f"tyre_damping_ns_per_m[{corner}] must be >= 0 and finite, got {value}"
                 )
         for corner, value in zip(CORNERS, self.deflation_pct, strict=True):
-            if not (math.isfinite(value) and 0 <= value < 100):
+            if not (math.isfinite(value) and -100 < value < 100):
                 raise ParameterError(
-                    f"deflation_pct[{corner}] must lie in [0, 100) percent, got {value}"
+                    f"deflation_pct[{corner}] must lie in (-100, 100) percent, got {value}"
                 )
             if self.tyre_law.stiffness_factor(value) <= 0:
                 raise ParameterError(

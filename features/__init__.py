@@ -1,0 +1,1 @@
+"""Identification: the recording format, output-only SSI, mode labels, modal energy, features."""

@@ -1,0 +1,156 @@
+"""From a recording to labelled modes with energies: what the CLI and the models use.
+
+:func:`analyse` runs :func:`features.identify.identify`, names the modes
+(:mod:`features.labels`) and computes their modal energy (:mod:`features.energy`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from features.energy import energy_shares, mode_variance
+from features.identify import Identification, identify
+from features.labels import BodyGeometry, label_modes
+from features.preprocess import DEFAULT_BANDS, Band, remove_trend
+from features.recording import CHANNELS
+
+
+@dataclass(frozen=True)
+class IdentifiedMode:
+    """A physical mode of a recording.
+
+    Attributes
+    ----------
+    label : str or None
+        ``bounce``, ``pitch``, ``roll``, ``wheel_fl`` ... ``wheel_rr``, or None.
+    band : str
+        Band it was identified in (``body`` or ``wheel``).
+    f_hz : float
+        Natural frequency |lambda| / (2 pi) (Hz).
+    zeta : float
+        Damping ratio (-).
+    shape : ndarray, shape (4,)
+        Real mode shape at fl, fr, rl, rr, largest component +1 (-).
+    energy_pct : float
+        Share of the record's vibration energy (%).
+    purity : float
+        Body-pattern share or wheel-template MAC behind the label (-); NaN unlabelled.
+    merged : bool
+        The mode stands for both wheels of an axle (near-degenerate pair).
+    """
+
+    label: str | None
+    band: str
+    f_hz: float
+    zeta: float
+    shape: np.ndarray
+    energy_pct: float
+    purity: float
+    merged: bool
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON view with the CLI's keys."""
+        return {
+            "label": self.label,
+            "band": self.band,
+            "f_hz": self.f_hz,
+            "zeta": self.zeta,
+            "shape": {c: float(v) for c, v in zip(CHANNELS, self.shape, strict=True)},
+            "energy_pct": self.energy_pct,
+            "merged": self.merged,
+        }
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Labelled modes of one recording.
+
+    Attributes
+    ----------
+    modes : tuple of IdentifiedMode
+        Sorted by frequency; a merged wheel mode appears once per label.
+    residual_pct : float
+        Energy not carried by any identified mode (%).
+    rms : ndarray, shape (4,)
+        RMS of each detrended channel (m/s^2).
+    identification : Identification
+        The SSI results behind the modes (for plots).
+    """
+
+    modes: tuple[IdentifiedMode, ...]
+    residual_pct: float
+    rms: np.ndarray
+    identification: Identification
+
+    def by_label(self) -> dict[str, IdentifiedMode]:
+        """Labelled modes by label."""
+        return {m.label: m for m in self.modes if m.label is not None}
+
+
+def real_shape(shape: np.ndarray) -> np.ndarray:
+    """Rotate a complex shape so its largest entry is real positive; real part, max 1."""
+    shape = np.asarray(shape, dtype=complex)
+    k = int(np.argmax(np.abs(shape)))
+    real = (shape * (np.abs(shape[k]) / shape[k])).real
+    return real / np.max(np.abs(real))
+
+
+def analyse(
+    acc: np.ndarray,
+    fs_hz: float,
+    method: str = "cov",
+    bands: Sequence[Band] = DEFAULT_BANDS,
+    geometry: BodyGeometry | None = None,
+) -> Analysis:
+    """Identify, label and weigh the modes of a four-corner acceleration record.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n, 4)
+        Body-corner accelerations at fl, fr, rl, rr (m/s^2).
+    fs_hz : float
+        Sample rate (Hz).
+    method : {"cov", "data"}
+        SSI variant.
+    bands : sequence of Band
+        Bands identified separately (body and wheel-hop by default).
+    geometry : BodyGeometry, optional
+        Vehicle geometry for the wheel-hop templates.
+
+    Returns
+    -------
+    Analysis
+    """
+    ident = identify(acc, fs_hz, method=method, bands=bands)
+    detrended = remove_trend(np.asarray(acc, dtype=float))
+    total = float(np.sum(np.var(detrended, axis=0)))
+    found = [(band, mode) for band in ident.bands for mode in band.modes]
+    variances = [mode_variance(band.ssi, mode.order, mode.index) for band, mode in found]
+    shares, residual = energy_shares(variances, total)
+    labelling = label_modes([m.shape for _, m in found], [b.band.name for b, _ in found], geometry)
+    modes = []
+    for k, (band, mode) in enumerate(found):
+        labels = [lab for lab, idx in labelling.mode_of.items() if idx == k] or [None]
+        for label in labels:
+            modes.append(
+                IdentifiedMode(
+                    label=label,
+                    band=band.band.name,
+                    f_hz=mode.f_hz,
+                    zeta=mode.zeta,
+                    shape=real_shape(mode.shape),
+                    energy_pct=float(shares[k]),
+                    purity=labelling.purity.get(label, float("nan")),
+                    merged=label in labelling.merged,
+                )
+            )
+    modes.sort(key=lambda m: (m.f_hz, m.label or ""))
+    return Analysis(
+        modes=tuple(modes),
+        residual_pct=residual,
+        rms=np.sqrt(np.mean(detrended**2, axis=0)),
+        identification=ident,
+    )

@@ -1,0 +1,70 @@
+"""Modal energy: each identified mode's share of the measured vibration energy.
+
+The paper detects faults from "modal energy" without defining it. We use the
+modal decomposition of the output correlation functions of the identified SSI
+model (SSI-cov correlation synthesis; Peeters 1999, Reynders et al. 2012): with
+``A = Psi diag(mu) Psi^-1``, the model's correlations are
+
+    R_k = C A^(k-1) G = sum_j phi_j mu_j^(k-1) g_j^T,   k >= 1,
+
+with ``phi_j = C psi_j`` and ``g_j^T`` row ``j`` of ``Psi^-1 G``. Mode ``j``'s
+correlation function, extrapolated to lag 0, gives its contribution to the
+output variance of each channel, ``diag(phi_j g_j^T / mu_j)`` plus the same for
+its complex conjugate, i.e. ``2 Re(...)`` per pair ((m/s^2)^2). Its energy share
+is the sum over the four channels divided by the total variance of the
+detrended record (all frequencies), in percent. Because each band is filtered
+only outside its modes, band models keep the modes' absolute variances, and
+modes from different bands compare directly. The shares of all identified modes
+plus an explicit residual sum to 100 %; the residual holds sensor noise, energy
+outside the bands (above 25 Hz, between 5 and 6 Hz) and unidentified modes. A
+share can be slightly negative when close modes' correlation functions
+interfere; it is reported as is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from features.ssi import SsiResult
+
+
+def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
+    """Per-channel output variance carried by pole ``index`` of the model of ``order``.
+
+    Parameters
+    ----------
+    ssi : SsiResult
+        The band's models.
+    order, index : int
+        Model order and pole index (``mu.imag > 0``), as stored on a selected mode.
+
+    Returns
+    -------
+    ndarray, shape (l,)
+        Variance contributed by the pole and its conjugate, per channel ((m/s^2)^2).
+    """
+    model = next(m for m in ssi.models if m.order == order)
+    phi = model.C @ model.psi[:, index]
+    g = np.linalg.solve(model.psi, model.G)[index]
+    return 2.0 * np.real(phi * g / model.mu[index])
+
+
+def energy_shares(variances: list[np.ndarray], total_variance: float) -> tuple[np.ndarray, float]:
+    """Percent shares of the modes' variances (summed over channels) and the residual.
+
+    Parameters
+    ----------
+    variances : list of ndarray, shape (l,)
+        :func:`mode_variance` of each identified mode.
+    total_variance : float
+        Sum over channels of the detrended record's variance ((m/s^2)^2).
+
+    Returns
+    -------
+    shares : ndarray
+        Percent of the total per mode.
+    residual : float
+        ``100 - shares.sum()`` (%).
+    """
+    shares = np.array([100.0 * float(np.sum(v)) / total_variance for v in variances])
+    return shares, 100.0 - float(shares.sum())

@@ -1,0 +1,313 @@
+"""Datasets of simulated drives: parallel, sharded, reproducible, written atomically.
+
+Every episode ``i`` of a dataset with master seed ``S`` is an independent
+:class:`~generator.env.TyreFaultEnv` reset with its own seed, the ``i``-th child of
+``numpy.random.SeedSequence(S)``: the contents do not depend on how episodes are
+split into shards or spread over workers. Train, validation and test splits are
+datasets with different master seeds; child seeds of different masters are
+independent streams, so no scenario appears in two splits (``episode_seed`` is
+stored per episode, and the test suite checks the splits are disjoint).
+
+File layout (``.npz``, one array per key):
+
+====================  ====================  ===========================================
+key                   shape, dtype          meaning
+====================  ====================  ===========================================
+features              (N, 61) float64       SSI feature vector, NaN where not found
+raw                   (N, window, 4) f32    body accelerations (m/s^2), ``--store raw``
+label                 (N,) int64            0 none, 1 fl, 2 fr, 3 rl, 4 rr
+wheel                 (N,) str              the same as names
+deflation_pct         (N,) float64          faulty tyre's pressure loss (%), 0 healthy
+pressures_bar         (N, 4) float64        all four tyre pressures (bar)
+episode_seed          (N,) uint64           seed of the episode's reset
+<scenario fields>     (N,) or (N, 4)        speed_kmh, road_class, payload_kg, noise,
+                                            gain, spring_factor, damper_factor,
+                                            unsprung_factor, tyre_deflation_pct
+meta                  () str                JSON: generator version, full config,
+                                            master seed, feature schema, classes
+====================  ====================  ===========================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import zipfile
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from features.io import atomic_path
+from features.vector import SCHEMA, FeatureSchema, extract_features
+from generator.params import ParameterError
+from generator.scenario import FAULT_CLASSES, ScenarioRanges
+
+STORES = ("features", "raw", "both")
+SHARD_SIZE = 25
+"""Episodes per shard: small enough to balance two workers, large enough to amortise."""
+_SCENARIO_COLUMNS = (
+    "speed_kmh",
+    "road_class",
+    "payload_kg",
+    "noise",
+    "gain",
+    "spring_factor",
+    "damper_factor",
+    "unsprung_factor",
+    "tyre_deflation_pct",
+)
+
+
+class DatasetError(ParameterError):
+    """A dataset file is missing, unreadable or not what the caller needs."""
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Everything that defines a dataset's contents.
+
+    Parameters
+    ----------
+    episodes : int
+        Number of drives.
+    seed : int
+        Master seed.
+    duration_s, fs_hz : float
+        Window length (s) and sample rate (Hz).
+    store : {"features", "raw", "both"}
+        What to keep of each drive.
+    preset : str
+        Base vehicle (a :mod:`generator.presets` name).
+    ranges : ScenarioRanges
+        Randomisation ranges.
+    """
+
+    episodes: int
+    seed: int
+    duration_s: float = 60.0
+    fs_hz: float = 200.0
+    store: str = "features"
+    preset: str = "paper"
+    ranges: ScenarioRanges = field(default_factory=ScenarioRanges)
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ParameterError(f"episodes must be at least 1, got {self.episodes}")
+        if self.store not in STORES:
+            raise ParameterError(f"store must be one of {', '.join(STORES)}, got {self.store!r}")
+        if self.seed < 0:
+            raise ParameterError(f"seed must be a non-negative integer, got {self.seed}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view."""
+        return dataclasses.asdict(self)
+
+
+def episode_seeds(seed: int, start: int, stop: int) -> np.ndarray:
+    """Reset seeds of episodes ``start .. stop - 1`` of a dataset with master ``seed``."""
+    children = np.random.SeedSequence(seed).spawn(stop)[start:stop]
+    return np.array([c.generate_state(1, dtype=np.uint64)[0] for c in children], dtype=np.uint64)
+
+
+def _pin_blas_threads() -> None:
+    """One BLAS thread per worker: two workers on two cores must not oversubscribe."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+def run_shard(config: DatasetConfig, start: int, stop: int) -> dict[str, np.ndarray]:
+    """Simulate (and analyse) episodes ``start .. stop - 1``; arrays keyed as in the file."""
+    from generator.env import TyreFaultEnv
+
+    env = TyreFaultEnv(
+        preset=config.preset,
+        ranges=config.ranges,
+        duration_s=config.duration_s,
+        fs_hz=config.fs_hz,
+        observation="raw",
+    )
+    seeds = episode_seeds(config.seed, start, stop)
+    rows: dict[str, list[Any]] = {"raw": [], "features": [], "episode_seed": list(seeds)}
+    for name in ("label", "wheel", "deflation_pct", "pressures_bar", *_SCENARIO_COLUMNS):
+        rows[name] = []
+    for s in seeds:
+        raw, info = env.reset(seed=int(s))
+        for name in rows:
+            if name in info:
+                rows[name].append(info[name])
+        if config.store in ("raw", "both"):
+            rows["raw"].append(raw)
+        if config.store in ("features", "both"):
+            rows["features"].append(extract_features(raw.astype(np.float64), config.fs_hz))
+    out = {name: np.asarray(values) for name, values in rows.items() if values}
+    out["episode_seed"] = out["episode_seed"].astype(np.uint64)
+    return out
+
+
+def _shards(episodes: int) -> list[tuple[int, int]]:
+    return [(a, min(a + SHARD_SIZE, episodes)) for a in range(0, episodes, SHARD_SIZE)]
+
+
+def _local_results(
+    config: DatasetConfig, workers: int
+) -> Iterator[tuple[tuple[int, int], dict[str, np.ndarray]]]:
+    shards = _shards(config.episodes)
+    if workers <= 1:
+        _pin_blas_threads()
+        for a, b in shards:
+            yield (a, b), run_shard(config, a, b)
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads) as pool:
+        futures = {pool.submit(run_shard, config, a, b): (a, b) for a, b in shards}
+        from concurrent.futures import as_completed
+
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def _dask_results(
+    config: DatasetConfig, scheduler: str | None, workers: int
+) -> Iterator[tuple[tuple[int, int], dict[str, np.ndarray]]]:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ParameterError(
+            "--backend dask needs Dask distributed: pip install 'dask[distributed]'"
+        ) from None
+    shards = _shards(config.episodes)
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        client = Client(LocalCluster(n_workers=max(1, workers), threads_per_worker=1))
+    with client:
+        client.run(_pin_blas_threads)
+        futures = {client.submit(run_shard, config, a, b, pure=False): (a, b) for a, b in shards}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def generate(
+    config: DatasetConfig,
+    workers: int = 1,
+    backend: str = "local",
+    scheduler: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Make a dataset's arrays (see the module docstring), episodes in seed order.
+
+    Parameters
+    ----------
+    config : DatasetConfig
+        What to make.
+    workers : int
+        Local processes (or Dask workers of a local cluster).
+    backend : {"local", "dask"}
+        Process pool on this machine, or a Dask distributed cluster.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:8786``).
+    progress : callable, optional
+        Called with the number of episodes finished in each completed shard.
+    """
+    if workers < 1:
+        raise ParameterError(f"workers must be at least 1, got {workers}")
+    if backend == "local":
+        results = _local_results(config, workers)
+    elif backend == "dask":
+        results = _dask_results(config, scheduler, workers)
+    else:
+        raise ParameterError(f"backend must be 'local' or 'dask', got {backend!r}")
+    parts: dict[int, dict[str, np.ndarray]] = {}
+    for (a, b), arrays in results:
+        parts[a] = arrays
+        if progress:
+            progress(b - a)
+    ordered = [parts[a] for a in sorted(parts)]
+    arrays = {name: np.concatenate([p[name] for p in ordered]) for name in ordered[0]}
+    arrays["meta"] = np.array(json.dumps(_meta(config), sort_keys=True))
+    return arrays
+
+
+def _meta(config: DatasetConfig) -> dict[str, Any]:
+    from generator import __version__
+
+    return {
+        "generator_version": __version__,
+        "config": config.to_dict(),
+        "seed": config.seed,
+        "feature_schema": SCHEMA.to_dict(),
+        "classes": list(FAULT_CLASSES),
+    }
+
+
+def save(arrays: dict[str, np.ndarray], path: str | os.PathLike[str]) -> None:
+    """Write dataset arrays to ``path`` (.npz) atomically."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A dataset loaded from disk.
+
+    Attributes
+    ----------
+    arrays : dict of str to ndarray
+        Every stored array (see the module docstring).
+    meta : dict
+        Decoded metadata.
+    path : str
+        Where it came from.
+    """
+
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any]
+    path: str
+
+    def __len__(self) -> int:
+        return int(self.arrays["label"].shape[0])
+
+    @property
+    def schema(self) -> FeatureSchema:
+        """Feature schema the features were made with."""
+        return FeatureSchema.from_dict(self.meta["feature_schema"])
+
+    @property
+    def features(self) -> np.ndarray:
+        """Feature matrix (N, F); raises DatasetError if the file holds only raw windows."""
+        if "features" not in self.arrays:
+            raise DatasetError(f"{self.path}: holds no features (made with --store raw)")
+        return self.arrays["features"]
+
+    def require_schema(self, schema: FeatureSchema) -> None:
+        """Raise DatasetError unless the features follow ``schema``."""
+        if self.schema != schema:
+            raise DatasetError(
+                f"{self.path}: feature schema {self.schema.version} ({len(self.schema.names)} "
+                f"features) differs from the expected {schema.version} ({len(schema.names)})"
+            )
+
+
+def load(path: str | os.PathLike[str]) -> Dataset:
+    """Read a dataset file; a clear :class:`DatasetError` if it is not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise DatasetError(f"{path}: not a readable dataset (.npz) file ({exc})") from None
+    missing = [name for name in ("label", "deflation_pct", "meta") if name not in arrays]
+    if missing:
+        raise DatasetError(f"{path}: not a dataset of this project (missing {', '.join(missing)})")
+    try:
+        meta = json.loads(str(arrays.pop("meta")))
+    except json.JSONDecodeError:
+        raise DatasetError(f"{path}: its metadata is not valid JSON") from None
+    return Dataset(arrays=arrays, meta=meta, path=str(path))

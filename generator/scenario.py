@@ -1,0 +1,210 @@
+"""Drive scenarios: what a fleet varies from one drive to the next (domain randomisation)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from generator.params import CORNERS, ParameterError, VehicleParams
+from generator.road import ISO8608_GD_N0_M3, RoadSpec
+from generator.simulate import SensorSpec
+
+FAULT_CLASSES: tuple[str, ...] = ("none", *CORNERS)
+"""Diagnosis classes, in the order of the environments' actions and the models' outputs."""
+
+# Payload sits on the seats: radii of gyration of its mass about the body's pitch and
+# roll axes (m), an estimate for a passenger car's seating layout.
+_PAYLOAD_PITCH_RADIUS_M = 0.6
+_PAYLOAD_ROLL_RADIUS_M = 0.4
+
+
+@dataclass(frozen=True)
+class ScenarioRanges:
+    """Ranges of the randomised quantities (uniform unless stated).
+
+    Parameters
+    ----------
+    healthy_share : float
+        Probability that no tyre is faulty (-).
+    deflation_pct : (float, float)
+        Pressure loss of the faulty tyre (% of nominal).
+    healthy_scatter_pct : float
+        Healthy tyres sit within +- this of nominal pressure (%).
+    speed_kmh : (float, float)
+        Vehicle speed (km/h).
+    road_classes : tuple of str
+        ISO 8608 classes, drawn with equal probability.
+    payload_kg : (float, float)
+        Added mass on the seats (kg): raises the sprung mass and its inertias.
+    tolerance_pct : float
+        Manufacturing tolerance of springs, dampers and unsprung masses, per
+        corner, +- this (%).
+    noise : (float, float)
+        Sensor noise, standard deviation / channel RMS (-).
+    gain_error_pct : float
+        Per-channel sensor gain error, +- this (%).
+    """
+
+    healthy_share: float = 0.2
+    deflation_pct: tuple[float, float] = (10.0, 50.0)
+    healthy_scatter_pct: float = 5.0
+    speed_kmh: tuple[float, float] = (20.0, 120.0)
+    road_classes: tuple[str, ...] = ("A", "B", "C", "D")
+    payload_kg: tuple[float, float] = (0.0, 300.0)
+    tolerance_pct: float = 3.0
+    noise: tuple[float, float] = (0.005, 0.03)
+    gain_error_pct: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.healthy_share <= 1.0:
+            raise ParameterError(f"healthy_share must lie in [0, 1], got {self.healthy_share}")
+        for name in ("deflation_pct", "speed_kmh", "payload_kg", "noise"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ParameterError(f"{name} range must satisfy low <= high, got {(lo, hi)}")
+        if not self.speed_kmh[0] > 0:
+            raise ParameterError(f"speed_kmh must be positive, got {self.speed_kmh}")
+        if not self.deflation_pct[0] >= 0 and self.deflation_pct[1] < 100:
+            raise ParameterError(f"deflation_pct must lie in [0, 100), got {self.deflation_pct}")
+        bad = [c for c in self.road_classes if str(c).upper() not in ISO8608_GD_N0_M3]
+        if bad or not self.road_classes:
+            raise ParameterError(
+                f"road_classes must be ISO 8608 classes A-H, got {self.road_classes}"
+            )
+        for name in ("healthy_scatter_pct", "tolerance_pct", "gain_error_pct"):
+            if not 0 <= getattr(self, name) < 50:
+                raise ParameterError(f"{name} must lie in [0, 50), got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One drive's ground truth and nuisance values.
+
+    Attributes
+    ----------
+    wheel : str
+        Faulty tyre (``fl``, ``fr``, ``rl``, ``rr``) or ``none``.
+    deflation_pct : float
+        Its pressure loss (% of nominal), 0 when healthy.
+    tyre_deflation_pct : 4-tuple of float
+        Pressure loss of every tyre, healthy scatter included (%).
+    speed_kmh : float
+        Vehicle speed (km/h).
+    road_class : str
+        ISO 8608 class.
+    payload_kg : float
+        Added mass (kg).
+    spring_factor, damper_factor, unsprung_factor : 4-tuple of float
+        Per-corner multipliers of the base vehicle's values (-).
+    noise : float
+        Sensor noise / RMS (-).
+    gain : 4-tuple of float
+        Sensor gains (-).
+    """
+
+    wheel: str
+    deflation_pct: float
+    tyre_deflation_pct: tuple[float, float, float, float]
+    speed_kmh: float
+    road_class: str
+    payload_kg: float
+    spring_factor: tuple[float, float, float, float]
+    damper_factor: tuple[float, float, float, float]
+    unsprung_factor: tuple[float, float, float, float]
+    noise: float
+    gain: tuple[float, float, float, float]
+
+    @property
+    def label(self) -> int:
+        """Index of :attr:`wheel` in :data:`FAULT_CLASSES`."""
+        return FAULT_CLASSES.index(self.wheel)
+
+    def vehicle(self, base: VehicleParams) -> VehicleParams:
+        """The base vehicle with this scenario's tolerances, payload and pressures."""
+
+        def scaled(values: tuple[float, ...], factors: tuple[float, ...]) -> tuple[float, ...]:
+            return tuple(v * f for v, f in zip(values, factors, strict=True))
+
+        return base.replace(
+            sprung_mass_kg=base.sprung_mass_kg + self.payload_kg,
+            pitch_inertia_kgm2=base.pitch_inertia_kgm2
+            + self.payload_kg * _PAYLOAD_PITCH_RADIUS_M**2,
+            roll_inertia_kgm2=base.roll_inertia_kgm2 + self.payload_kg * _PAYLOAD_ROLL_RADIUS_M**2,
+            spring_n_per_m=scaled(base.spring_n_per_m, self.spring_factor),
+            damper_ns_per_m=scaled(base.damper_ns_per_m, self.damper_factor),
+            unsprung_mass_kg=scaled(base.unsprung_mass_kg, self.unsprung_factor),
+            deflation_pct=self.tyre_deflation_pct,
+        )
+
+    def road(self) -> RoadSpec:
+        """Road class and speed."""
+        return RoadSpec(road_class=self.road_class, speed_kmh=self.speed_kmh)
+
+    def sensors(self, fs_hz: float) -> SensorSpec:
+        """Sensor model at ``fs_hz``."""
+        return SensorSpec(fs_hz=fs_hz, noise=self.noise, gain=self.gain)
+
+    def pressures_bar(self, base: VehicleParams) -> tuple[float, ...]:
+        """Inflation pressure of each tyre (bar)."""
+        return tuple(base.nominal_pressure_bar * (1 - d / 100) for d in self.tyre_deflation_pct)
+
+    def to_info(self) -> dict[str, object]:
+        """Plain values for ``info`` dictionaries and dataset columns."""
+        return dataclasses.asdict(self)
+
+
+PINNABLE = tuple(f.name for f in dataclasses.fields(Scenario))
+
+
+def draw_scenario(
+    rng: np.random.Generator, ranges: ScenarioRanges, pinned: Mapping[str, object] | None = None
+) -> Scenario:
+    """Draw a scenario; ``pinned`` fixes any of its fields (e.g. ``{"wheel": "fl"}``).
+
+    Every draw is made whether pinned or not, so pinning one value leaves all the
+    others as they would have been for the same generator state.
+    """
+    pinned = dict(pinned or {})
+    unknown = sorted(set(pinned) - set(PINNABLE))
+    if unknown:
+        raise ParameterError(f"cannot pin {unknown}: pinnable fields are {', '.join(PINNABLE)}")
+    r = ranges
+    tol = r.tolerance_pct / 100
+
+    def quad(lo: float, hi: float) -> tuple[float, ...]:
+        return tuple(float(v) for v in rng.uniform(lo, hi, 4))
+
+    healthy = rng.random() < r.healthy_share
+    faulty_wheel = CORNERS[int(rng.integers(4))]
+    deflation = float(rng.uniform(*r.deflation_pct))
+    draws: dict[str, object] = {
+        "wheel": "none" if healthy else faulty_wheel,
+        "deflation_pct": deflation,
+        "tyre_deflation_pct": quad(-r.healthy_scatter_pct, r.healthy_scatter_pct),
+        "speed_kmh": float(rng.uniform(*r.speed_kmh)),
+        "road_class": str(r.road_classes[int(rng.integers(len(r.road_classes)))]).upper(),
+        "payload_kg": float(rng.uniform(*r.payload_kg)),
+        "spring_factor": quad(1 - tol, 1 + tol),
+        "damper_factor": quad(1 - tol, 1 + tol),
+        "unsprung_factor": quad(1 - tol, 1 + tol),
+        "noise": float(rng.uniform(*r.noise)),
+        "gain": quad(1 - r.gain_error_pct / 100, 1 + r.gain_error_pct / 100),
+    }
+    draws.update(pinned)
+    wheel = str(draws["wheel"]).lower()
+    if wheel not in FAULT_CLASSES:
+        raise ParameterError(f"wheel must be one of {', '.join(FAULT_CLASSES)}, got {wheel!r}")
+    draws["wheel"] = wheel
+    if wheel == "none":
+        draws["deflation_pct"] = 0.0
+    if "tyre_deflation_pct" not in pinned and wheel != "none":
+        tyres = list(draws["tyre_deflation_pct"])  # type: ignore[arg-type]
+        tyres[CORNERS.index(wheel)] = float(draws["deflation_pct"])  # type: ignore[arg-type]
+        draws["tyre_deflation_pct"] = tuple(tyres)
+    for name in ("speed_kmh", "payload_kg", "noise", "deflation_pct"):
+        draws[name] = float(draws[name])  # type: ignore[arg-type]
+    draws["road_class"] = str(draws["road_class"]).upper()
+    return Scenario(**draws)  # type: ignore[arg-type]
