@@ -1,0 +1,165 @@
+"""One call from a four-corner acceleration record to its physical modes.
+
+:func:`identify` runs, for each band, detrending and band pre-processing
+(:mod:`features.preprocess`), SSI over all model orders (:mod:`features.ssi`)
+and the stabilization diagram with automatic mode selection
+(:mod:`features.stabilization`). Everything is deterministic: the same input
+gives the same modes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from features.errors import IdentificationError
+from features.preprocess import DEFAULT_BANDS, Band, band_signal, remove_trend
+from features.ssi import METHODS, MIN_COLUMNS_PER_ROW, SsiResult, run_ssi
+from features.stabilization import Criteria, Mode, Stabilization, stabilize
+
+
+@dataclass(frozen=True)
+class BandIdentification:
+    """Everything identified in one band.
+
+    Attributes
+    ----------
+    band : Band
+        The band and its settings.
+    fs_hz : float
+        Sample rate of :attr:`data` (Hz).
+    data : ndarray, shape (m, l)
+        The pre-processed band signal that SSI saw (m/s^2).
+    ssi : SsiResult
+        Models of all orders (``A``, ``C``, ``G``, poles, shapes).
+    stabilization : Stabilization
+        Stabilization diagram and selected modes.
+    """
+
+    band: Band
+    fs_hz: float
+    data: np.ndarray
+    ssi: SsiResult
+    stabilization: Stabilization
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        """Modes selected in this band, ascending in frequency."""
+        return self.stabilization.modes
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Physical modes of one record and the per-band results behind them.
+
+    Attributes
+    ----------
+    method : str
+        ``"cov"`` or ``"data"``.
+    fs_hz : float
+        Sample rate of the input record (Hz).
+    modes : tuple of Mode
+        All selected modes of all bands, ascending in frequency.
+    bands : tuple of BandIdentification
+        Per-band results, in the order of the ``bands`` argument.
+    """
+
+    method: str
+    fs_hz: float
+    modes: tuple[Mode, ...]
+    bands: tuple[BandIdentification, ...]
+
+
+def _validated(acc: np.ndarray, fs_hz: float, method: str) -> np.ndarray:
+    if method not in METHODS:
+        raise IdentificationError(f"unknown SSI method {method!r}: use one of {METHODS}")
+    if not (np.isfinite(fs_hz) and fs_hz > 0):
+        raise IdentificationError(f"fs_hz must be a positive number of Hz, got {fs_hz!r}")
+    acc = np.asarray(acc, dtype=float)
+    if acc.ndim != 2 or acc.shape[1] < 1 or acc.shape[0] < 2:
+        raise IdentificationError(
+            f"expected accelerations of shape (n_samples, n_channels), got {acc.shape}"
+        )
+    bad = ~np.isfinite(acc)
+    if bad.any():
+        first = int(np.argwhere(bad)[0, 0])
+        raise IdentificationError(
+            f"{int(bad.sum())} NaN/inf samples (first at sample {first}, "
+            f"t = {first / fs_hz:.3f} s): interpolate or cut them before identification"
+        )
+    return acc
+
+
+def min_duration_s(band: Band, n_channels: int) -> float:
+    """Shortest record (s) that :func:`identify` accepts for a band.
+
+    SSI needs ``2 i`` lags plus ``MIN_COLUMNS_PER_ROW`` Hankel columns per row
+    of the ``2 i l``-row block matrix, at the band's sample rate.
+    """
+    i = band.block_rows()
+    samples = band.lag_offset() + 2 * i + MIN_COLUMNS_PER_ROW * 2 * i * n_channels
+    return samples / band.fs_hz
+
+
+def _identify_band(
+    acc: np.ndarray, fs_hz: float, method: str, band: Band, criteria: Criteria
+) -> BandIdentification:
+    duration = acc.shape[0] / fs_hz
+    needed = min_duration_s(band, acc.shape[1])
+    if duration < needed:
+        raise IdentificationError(
+            f"the record lasts {duration:.1f} s, but band {band.name!r} needs at least "
+            f"{needed:.1f} s for {band.block_rows()} block rows at {band.fs_hz:g} Hz: "
+            "use a longer record or a band with shorter block rows"
+        )
+    y = band_signal(acc, fs_hz, band)
+    ssi: SsiResult = run_ssi(
+        y, band.fs_hz, method, band.block_rows(), band.orders,
+        band.lag_offset() if method == "cov" else 0,
+    )
+    return BandIdentification(band, band.fs_hz, y, ssi, stabilize(ssi, band, criteria))
+
+
+def identify(
+    acc: np.ndarray,
+    fs_hz: float,
+    method: str = "cov",
+    bands: Sequence[Band] = DEFAULT_BANDS,
+    criteria: Criteria | None = None,
+) -> Identification:
+    """Identify the physical modes of an acceleration record, band by band.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n, l)
+        Accelerations (m/s^2), one column per channel (fl, fr, rl, rr for the car).
+    fs_hz : float
+        Sample rate (Hz); must exceed twice every band's ``lowpass_hz`` (50 Hz for
+        the default bands).
+    method : {"cov", "data"}
+        SSI-cov (default, fast) or SSI-data.
+    bands : sequence of Band
+        Bands to identify, default ``(BODY, WHEEL)``.
+    criteria : Criteria, optional
+        Stabilization and selection tolerances; :class:`Criteria` defaults if omitted.
+
+    Returns
+    -------
+    Identification
+        All modes sorted by frequency, with the per-band data, SSI models and
+        stabilization diagrams.
+
+    Raises
+    ------
+    IdentificationError
+        For an unknown method, a bad sample rate, NaN/inf samples, a malformed
+        array, a record too short for a band's block rows or a sample rate too low
+        for a band.
+    """
+    acc = remove_trend(_validated(acc, fs_hz, method))
+    criteria = criteria or Criteria()
+    results = tuple(_identify_band(acc, fs_hz, method, band, criteria) for band in bands)
+    modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))
+    return Identification(method, float(fs_hz), modes, results)

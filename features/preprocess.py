@@ -1,0 +1,254 @@
+"""Detrending, frequency bands and per-band pre-processing for SSI.
+
+The body modes (bounce, pitch, roll: 1.09-1.63 Hz, damping ratios 0.21-0.31)
+and the wheel-hop modes (10.7-11.4 Hz, damping ratios 0.23-0.26) of the
+``paper`` vehicle (``shared/reference/facts.md``) are identified separately,
+each band with its own filter, sample rate and block rows: in a single
+identification over 0-20 Hz the body modes carry most of the correlation energy
+and the fast-decaying wheel-hop correlations (gone after about 0.07 s) are lost.
+
+Filters and their poles
+-----------------------
+Any filter in front of SSI becomes part of the identified system. The choices
+below keep that harmless:
+
+* **Anti-alias low-pass + decimation**: a linear-phase FIR (Kaiser window)
+  applied polyphase by :func:`scipy.signal.resample_poly`, which compensates
+  its delay (zero phase). An FIR filter has no poles other than ``z = 0``
+  (continuous ``lambda -> -inf``), so it cannot create a resonance; the poles
+  SSI sees at ``z = 0`` come out with damping ratios near 1 or as real poles
+  and are rejected by the damping cap.
+* **High-pass** (wheel band only, to take the body modes out): a Butterworth
+  filter, applied once, causally. All poles of an analogue Butterworth
+  prototype lie on the circle ``|lambda| = 2 pi f_c``, so the filter's poles
+  sit at the single frequency ``f_c`` (to within the bilinear warping), well
+  below the band's selection window, where they are rejected by frequency.
+  Zero-phase filtering (``filtfilt``) would buy nothing: SSI-cov sees only the
+  power spectrum, and one filter applied to every channel leaves the phases
+  between channels, hence the mode shapes, unchanged; ``filtfilt`` would only
+  square the response and double every filter pole.
+
+The modes' own poles remain poles of the filtered signal (the filter's output
+is the cascade of vehicle and filter), so a model of sufficient order recovers
+their frequencies and damping ratios without bias from the filter;
+``tests/test_ssi.py`` checks this on an analytic chain (damping ratios with and
+without the band filter agree).
+
+Block rows and the wheelbase delay
+----------------------------------
+The rear wheels see the front wheels' road ``tau = wheelbase / speed`` later
+(0.25 s at 40 km/h for the 2.8 m model). The output correlations at lags
+longer than ``tau`` have the exact modal form ``C A^(k-1) G`` of a
+white-noise-driven system; at shorter lags the delayed input adds a term that
+is not a free decay. The wheel band therefore uses only lags up to about
+``tau / 2`` (its correlations are gone by then anyway) and the body band may
+skip the first lags (``lag_offset_s``; see :class:`Band`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+from scipy.signal import butter, detrend, firwin, kaiserord, resample_poly, sosfilt
+
+from features.errors import IdentificationError
+
+ANTI_ALIAS_ATTENUATION_DB = 60.0
+"""Stop-band attenuation of the decimation FIR (dB)."""
+
+HIGHPASS_ORDER = 4
+"""Order of the Butterworth high-pass (-): 24 dB/octave, poles at zeta 0.38 and 0.92."""
+
+
+@dataclass(frozen=True)
+class Band:
+    """A frequency band identified on its own, with its pre-processing and SSI settings.
+
+    Parameters
+    ----------
+    name : str
+        Short name (``"body"``, ``"wheel"``).
+    f_lo_hz, f_hi_hz : float
+        Selection window (Hz): only poles with ``f_lo_hz <= f <= f_hi_hz`` can be
+        physical modes of this band.
+    fs_hz : float
+        Sample rate after decimation (Hz).
+    lowpass_hz : float
+        Pass-band edge of the anti-alias FIR (Hz); its stop band starts at the new
+        Nyquist frequency ``fs_hz / 2``.
+    highpass_hz : float or None
+        Cut-off of the Butterworth high-pass (Hz), or None for none (the record is
+        then only detrended).
+    block_rows_s : float
+        Block-row duration (s): ``round(block_rows_s * fs_hz)`` block rows. SSI-cov
+        uses lags up to ``2 * block_rows_s``. Rule: at least about half a period of
+        the lowest mode, ``1 / (2 f_min)``, so that the lags span a period, but no
+        longer than the time after which the slowest mode's correlation envelope
+        ``exp(-zeta 2 pi f_min t)`` drops below the estimation noise of a
+        correlation, about ``sqrt(t_c / T)`` for a record of ``T`` seconds and a
+        correlation time ``t_c``: a few seconds at 120 s for zeta 0.2-0.3 at 1 Hz.
+    lag_offset_s : float
+        Lags skipped before the block Toeplitz matrix (s): SSI-cov uses lags
+        ``k0 + 1 ... k0 + 2 i - 1`` with ``k0 = round(lag_offset_s * fs_hz)``. The
+        matrix is then ``O_i A^k0 C_i``, with the same observability matrix.
+    orders : tuple of int
+        Model orders (state dimensions) of the stabilization diagram, ascending.
+    n_modes : int
+        Number of physical modes expected in the band (-); selection keeps at most
+        this many, the best supported first.
+    """
+
+    name: str
+    f_lo_hz: float
+    f_hi_hz: float
+    fs_hz: float
+    lowpass_hz: float
+    highpass_hz: float | None
+    block_rows_s: float
+    lag_offset_s: float
+    orders: tuple[int, ...]
+    n_modes: int
+
+    def __post_init__(self) -> None:
+        if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
+            raise ValueError(
+                f"band {self.name!r}: need 0 < f_lo_hz < f_hi_hz <= lowpass_hz < fs_hz / 2"
+            )
+        if self.highpass_hz is not None and not 0 < self.highpass_hz < self.f_lo_hz:
+            raise ValueError(f"band {self.name!r}: need 0 < highpass_hz < f_lo_hz")
+        if not self.orders or min(self.orders) < 1 or list(self.orders) != sorted(self.orders):
+            raise ValueError(f"band {self.name!r}: orders must be positive and ascending")
+
+    def block_rows(self) -> int:
+        """Number of block rows ``i`` at the band's sample rate (-)."""
+        return max(2, round(self.block_rows_s * self.fs_hz))
+
+    def lag_offset(self) -> int:
+        """Number of skipped lags ``k0`` at the band's sample rate (-)."""
+        return round(self.lag_offset_s * self.fs_hz)
+
+
+BODY = Band(
+    name="body",
+    f_lo_hz=0.5,
+    f_hi_hz=3.0,
+    fs_hz=20.0,
+    lowpass_hz=5.0,
+    highpass_hz=None,
+    block_rows_s=1.0,
+    lag_offset_s=0.0,
+    orders=tuple(range(2, 41, 2)),
+    n_modes=3,
+)
+"""Body modes (bounce, pitch, roll) of a passenger car, 0.5-3 Hz."""
+
+WHEEL = Band(
+    name="wheel",
+    f_lo_hz=6.0,
+    f_hi_hz=20.0,
+    fs_hz=100.0,
+    lowpass_hz=25.0,
+    highpass_hz=4.0,
+    block_rows_s=0.05,
+    lag_offset_s=0.0,
+    orders=tuple(range(2, 17, 2)),
+    n_modes=4,
+)
+"""Wheel-hop modes of a passenger car, 6-20 Hz."""
+
+DEFAULT_BANDS: tuple[Band, ...] = (BODY, WHEEL)
+
+
+def remove_trend(acc: np.ndarray) -> np.ndarray:
+    """Remove the least-squares straight line from every channel.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n, l)
+        Accelerations (m/s^2), one column per channel.
+
+    Returns
+    -------
+    ndarray, shape (n, l)
+        Detrended accelerations (m/s^2), float64.
+    """
+    return detrend(np.asarray(acc, dtype=float), axis=0, type="linear")
+
+
+def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
+    """Integers ``(up, down)`` with ``fs_in_hz * up / down == fs_out_hz``.
+
+    Raises
+    ------
+    IdentificationError
+        If the ratio is not a fraction with a denominator of at most 1000.
+    """
+    ratio = Fraction(fs_out_hz / fs_in_hz).limit_denominator(1000)
+    if not np.isclose(float(ratio) * fs_in_hz, fs_out_hz, rtol=1e-9):
+        raise IdentificationError(
+            f"cannot resample {fs_in_hz} Hz to {fs_out_hz} Hz by a rational factor; "
+            "resample the record to a round sample rate (e.g. 200 Hz) first"
+        )
+    return ratio.numerator, ratio.denominator
+
+
+def anti_alias_fir(fs_in_hz: float, band: Band) -> np.ndarray:
+    """Kaiser-window FIR low-pass used by :func:`band_signal` at the upsampled rate.
+
+    Pass band up to ``band.lowpass_hz``, stop band (``ANTI_ALIAS_ATTENUATION_DB``)
+    from ``min(band.fs_hz, fs_in_hz) / 2``.
+
+    Returns
+    -------
+    ndarray
+        Odd-length, symmetric (linear-phase) taps, scaled by ``up`` as
+        :func:`scipy.signal.resample_poly` expects.
+    """
+    up, _ = resampling_ratio(fs_in_hz, band.fs_hz)
+    fs_work = fs_in_hz * up
+    stop_hz = min(band.fs_hz, fs_in_hz) / 2
+    width = (stop_hz - band.lowpass_hz) / (fs_work / 2)
+    numtaps, beta = kaiserord(ANTI_ALIAS_ATTENUATION_DB, width)
+    numtaps |= 1
+    cutoff = (band.lowpass_hz + stop_hz) / 2
+    return up * firwin(numtaps, cutoff, window=("kaiser", beta), fs=fs_work)
+
+
+def band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
+    """Band-limit and resample a detrended record for one band.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n, l)
+        Detrended accelerations (m/s^2) sampled at ``fs_hz``.
+    fs_hz : float
+        Sample rate of ``acc`` (Hz).
+    band : Band
+        The band; its ``lowpass_hz`` must lie below the Nyquist frequency of ``fs_hz``.
+
+    Returns
+    -------
+    ndarray, shape (m, l)
+        The band signal (m/s^2) at ``band.fs_hz``, zero mean.
+
+    Raises
+    ------
+    IdentificationError
+        If ``fs_hz`` is too low to hold the band.
+    """
+    if band.lowpass_hz >= fs_hz / 2:
+        raise IdentificationError(
+            f"band {band.name!r} needs content up to {band.lowpass_hz} Hz, but the record's "
+            f"Nyquist frequency is {fs_hz / 2} Hz: sample at more than {2 * band.lowpass_hz} Hz "
+            "or drop that band"
+        )
+    up, down = resampling_ratio(fs_hz, band.fs_hz)
+    y = acc
+    if (up, down) != (1, 1):
+        y = resample_poly(acc, up, down, axis=0, window=anti_alias_fir(fs_hz, band))
+    if band.highpass_hz is not None:
+        sos = butter(HIGHPASS_ORDER, band.highpass_hz, btype="highpass", fs=band.fs_hz, output="sos")
+        y = sosfilt(sos, y, axis=0)
+    return y - y.mean(axis=0)

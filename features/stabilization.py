@@ -1,0 +1,402 @@
+"""Stabilization diagram, spurious-pole rejection and automatic mode selection.
+
+Per band, the poles of all model orders of an :class:`~features.ssi.SsiResult`
+go through three steps:
+
+1. **Physical filter**: one pole per complex-conjugate pair is kept (``Im(mu) >
+   0``; real eigenvalues of ``A`` have no conjugate and are dropped) if its
+   damping ratio lies in ``(0, zeta_max]`` and its frequency in the band's
+   selection window. ``zeta_max = 0.5`` (not the usual 0.15-0.2) because the
+   car's body modes have damping ratios 0.21-0.31.
+2. **Stability**: a pole is stable if a pole of the previous order agrees
+   within the tolerances of :class:`Criteria` in frequency, damping ratio and
+   MAC.
+3. **Clustering**: stable poles of all orders are grouped by hierarchical
+   clustering (average linkage) on ``d = |f_a - f_b| / max(f_a, f_b) + 1 -
+   MAC(a, b)``; a cluster is a mode if it holds poles from enough orders. The
+   mode's frequency and damping ratio are the medians of its poles, its shape
+   the mean of its poles' phase-aligned shapes.
+
+:func:`plot_stabilization` draws the diagram of every band over the power
+spectral density of the band signal.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import squareform
+
+from features.preprocess import Band
+from features.ssi import SsiResult
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """Tolerances of the stabilization diagram and of the mode selection.
+
+    The defaults are looser in damping than the classic 1 % / 5 % / 0.98 for
+    lightly damped structures: the variance of an SSI damping estimate grows
+    with the damping ratio, and for zeta 0.2-0.3 and 1-2 minute records the
+    damping of a true mode moves by more than 5 % between orders.
+
+    Parameters
+    ----------
+    tol_f : float
+        Relative frequency difference to the previous order (-), 0.01.
+    tol_zeta : float
+        Relative damping-ratio difference to the previous order (-).
+    mac_min : float
+        Minimum MAC with the previous order's pole (-).
+    zeta_max : float
+        Damping-ratio cap of physical poles (-).
+    mac_weight : float
+        Weight ``w`` of the shape term in the clustering distance (-).
+    cluster_distance : float
+        Cut-off of the clustering distance ``|df| / f + w (1 - MAC)`` (-).
+    min_support : float
+        Fraction of the band's model orders a cluster must have poles from to be
+        selected as a mode (-).
+    """
+
+    tol_f: float = 0.01
+    tol_zeta: float = 0.05
+    mac_min: float = 0.98
+    zeta_max: float = 0.5
+    mac_weight: float = 1.0
+    cluster_distance: float = 0.04
+    min_support: float = 0.3
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A physical mode selected from a stabilization diagram.
+
+    Attributes
+    ----------
+    band : str
+        Name of the band it was found in.
+    f_hz : float
+        Natural frequency ``|lambda| / (2 pi)``, median over the cluster (Hz).
+    zeta : float
+        Damping ratio ``-Re(lambda) / |lambda|``, median over the cluster (-).
+    shape : ndarray, shape (l,)
+        Complex mode shape at the channels, largest-modulus entry 1 (-).
+    n_poles : int
+        Number of stable poles in the cluster (-).
+    f_spread_hz : float
+        Standard deviation of the cluster's frequencies (Hz).
+    zeta_spread : float
+        Standard deviation of the cluster's damping ratios (-).
+    order : int
+        Model order of the cluster's pole nearest to the medians (-).
+    index : int
+        Index of that pole in ``models[...].mu`` of that order, so that its
+        ``(A, C, G)`` and eigenvector can be used for modal energy.
+    """
+
+    band: str
+    f_hz: float
+    zeta: float
+    shape: np.ndarray
+    n_poles: int
+    f_spread_hz: float
+    zeta_spread: float
+    order: int
+    index: int
+
+
+@dataclass(frozen=True)
+class Stabilization:
+    """Stabilization diagram of one band and the modes selected from it.
+
+    Attributes
+    ----------
+    band : Band
+        The band.
+    criteria : Criteria
+        Tolerances used.
+    order, index : ndarray of int, shape (k,)
+        Model order of each pole with ``Im(mu) > 0`` and its index in that model.
+    f_hz, zeta : ndarray, shape (k,)
+        Frequency (Hz) and damping ratio (-) of each pole.
+    physical : ndarray of bool, shape (k,)
+        Passed the physical filter.
+    stable : ndarray of bool, shape (k,)
+        Physical and stable.
+    cluster : ndarray of int, shape (k,)
+        Index into :attr:`modes` of the selected mode the pole belongs to, -1 if none.
+    modes : tuple of Mode
+        Selected modes, ascending in frequency.
+    """
+
+    band: Band
+    criteria: Criteria
+    order: np.ndarray
+    index: np.ndarray
+    f_hz: np.ndarray
+    zeta: np.ndarray
+    physical: np.ndarray
+    stable: np.ndarray
+    cluster: np.ndarray
+    modes: tuple[Mode, ...]
+
+
+def mac(a: np.ndarray, b: np.ndarray) -> np.ndarray | float:
+    """Modal assurance criterion of complex mode shapes.
+
+    ``MAC(a, b) = |a^H b|^2 / ((a^H a) (b^H b))``, 1 for collinear shapes (any
+    complex scale), 0 for orthogonal ones.
+
+    Parameters
+    ----------
+    a : ndarray, shape (l,) or (k, l)
+        Shape(s), one per row.
+    b : ndarray, shape (l,) or (m, l)
+        Shape(s), one per row.
+
+    Returns
+    -------
+    float or ndarray, shape (k, m)
+        A float for two vectors, otherwise the matrix of all pairs (-).
+    """
+    a2, b2 = np.atleast_2d(a), np.atleast_2d(b)
+    num = np.abs(a2.conj() @ b2.T) ** 2
+    den = np.outer(np.sum(np.abs(a2) ** 2, axis=1), np.sum(np.abs(b2) ** 2, axis=1))
+    out = num / np.where(den == 0, 1.0, den)
+    return float(out[0, 0]) if np.ndim(a) == 1 and np.ndim(b) == 1 else out
+
+
+def _pole_table(ssi: SsiResult) -> tuple[np.ndarray, ...]:
+    order, index, f_hz, zeta, shapes = [], [], [], [], []
+    for model in ssi.models:
+        keep = np.flatnonzero(model.mu.imag > 0)
+        order.append(np.full(keep.size, model.order))
+        index.append(keep)
+        f_hz.append(model.f_hz[keep])
+        zeta.append(model.zeta[keep])
+        shapes.append(model.shapes[:, keep].T)
+    n_ch = ssi.r0.shape[0]
+    return (
+        np.concatenate(order),
+        np.concatenate(index),
+        np.concatenate(f_hz),
+        np.concatenate(zeta),
+        np.concatenate(shapes) if shapes else np.empty((0, n_ch), complex),
+    )
+
+
+def span_mac(shape: np.ndarray, basis: np.ndarray) -> float:
+    """Share of a shape's squared norm in the span of other shapes (-).
+
+    Equals :func:`mac` for a single basis vector; for the two shapes of a
+    near-degenerate pair (e.g. the in-phase and anti-phase wheel hop of one axle),
+    whose individual shapes rotate freely within their plane from one model
+    order to the next, it is 1 for any shape in that plane.
+
+    Parameters
+    ----------
+    shape : ndarray, shape (l,)
+        The shape.
+    basis : ndarray, shape (k, l)
+        Spanning shapes, one per row.
+    """
+    q, _ = np.linalg.qr(np.atleast_2d(basis).T)
+    return float(np.linalg.norm(q.conj().T @ shape) ** 2 / np.vdot(shape, shape).real)
+
+
+def _stable_flags(
+    order: np.ndarray,
+    f_hz: np.ndarray,
+    zeta: np.ndarray,
+    shapes: np.ndarray,
+    physical: np.ndarray,
+    criteria: Criteria,
+) -> np.ndarray:
+    stable = np.zeros(order.size, dtype=bool)
+    orders = np.unique(order)
+    for prev, cur in zip(orders[:-1], orders[1:], strict=True):
+        p = np.flatnonzero((order == prev) & physical)
+        for c in np.flatnonzero((order == cur) & physical):
+            near = p[
+                (np.abs(f_hz[p] / f_hz[c] - 1) <= criteria.tol_f)
+                & (np.abs(zeta[p] / zeta[c] - 1) <= criteria.tol_zeta)
+            ]
+            stable[c] = near.size > 0 and span_mac(shapes[c], shapes[near]) >= criteria.mac_min
+    return stable
+
+
+def _aligned_mean_shape(shapes: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    scale = shapes.conj() @ reference
+    aligned = shapes * (scale / np.where(scale == 0, 1.0, np.abs(scale)))[:, None]
+    mean = aligned.mean(axis=0)
+    return mean / mean[np.argmax(np.abs(mean))]
+
+
+def _clusters(
+    f_hz: np.ndarray, shapes: np.ndarray, criteria: Criteria
+) -> np.ndarray:
+    if f_hz.size < 2:
+        return np.zeros(f_hz.size, dtype=int)
+    dist = np.abs(np.subtract.outer(f_hz, f_hz)) / np.maximum.outer(f_hz, f_hz)
+    dist += criteria.mac_weight * (1.0 - mac(shapes, shapes))
+    np.fill_diagonal(dist, 0.0)
+    tree = linkage(squareform(np.clip(dist, 0.0, None), checks=False), method="average")
+    return fcluster(tree, t=criteria.cluster_distance, criterion="distance") - 1
+
+
+def _mode_of(
+    members: np.ndarray,
+    band: Band,
+    order: np.ndarray,
+    index: np.ndarray,
+    f_hz: np.ndarray,
+    zeta: np.ndarray,
+    shapes: np.ndarray,
+) -> Mode:
+    f_med, z_med = float(np.median(f_hz[members])), float(np.median(zeta[members]))
+    nearest = members[
+        np.argmin(np.abs(f_hz[members] / f_med - 1) + np.abs(zeta[members] / z_med - 1))
+    ]
+    return Mode(
+        band=band.name,
+        f_hz=f_med,
+        zeta=z_med,
+        shape=_aligned_mean_shape(shapes[members], shapes[nearest]),
+        n_poles=int(members.size),
+        f_spread_hz=float(np.std(f_hz[members])),
+        zeta_spread=float(np.std(zeta[members])),
+        order=int(order[nearest]),
+        index=int(index[nearest]),
+    )
+
+
+def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> Stabilization:
+    """Build the stabilization diagram of one band and select its physical modes.
+
+    Parameters
+    ----------
+    ssi : SsiResult
+        Models of all orders of the band.
+    band : Band
+        Supplies the selection window and the number of expected modes.
+    criteria : Criteria, optional
+        Tolerances; :class:`Criteria` defaults if omitted.
+
+    Returns
+    -------
+    Stabilization
+        At most ``band.n_modes`` modes, chosen by support (number of orders), then
+        sorted by frequency.
+    """
+    criteria = criteria or Criteria()
+    order, index, f_hz, zeta, shapes = _pole_table(ssi)
+    physical = (
+        (zeta > 0)
+        & (zeta <= criteria.zeta_max)
+        & (f_hz >= band.f_lo_hz)
+        & (f_hz <= band.f_hi_hz)
+    )
+    stable = _stable_flags(order, f_hz, zeta, shapes, physical, criteria)
+    candidates = np.flatnonzero(stable)
+    labels = _clusters(f_hz[candidates], shapes[candidates], criteria)
+    min_orders = max(2, int(np.ceil(criteria.min_support * len(ssi.models))))
+    groups = [candidates[labels == k] for k in np.unique(labels)]
+    groups = [g for g in groups if np.unique(order[g]).size >= min_orders]
+    groups.sort(key=lambda g: (-np.unique(order[g]).size, float(np.median(f_hz[g]))))
+    groups = sorted(groups[: band.n_modes], key=lambda g: float(np.median(f_hz[g])))
+    cluster = np.full(order.size, -1)
+    for k, g in enumerate(groups):
+        cluster[g] = k
+    modes = tuple(_mode_of(g, band, order, index, f_hz, zeta, shapes) for g in groups)
+    return Stabilization(band, criteria, order, index, f_hz, zeta, physical, stable, cluster, modes)
+
+
+class BandView(Protocol):
+    """What :func:`plot_stabilization` needs of one band's identification."""
+
+    band: Band
+    fs_hz: float
+    data: np.ndarray
+    stabilization: Stabilization
+
+
+class IdentificationView(Protocol):
+    """What :func:`plot_stabilization` needs of a whole identification."""
+
+    @property
+    def bands(self) -> Sequence[BandView]: ...
+
+
+def _plot_band(ax, view: BandView) -> None:
+    from scipy.signal import welch
+
+    st = view.stabilization
+    f_psd, psd = welch(view.data, fs=view.fs_hz, nperseg=min(1024, view.data.shape[0]), axis=0)
+    in_view = (f_psd >= 0) & (f_psd <= min(view.band.lowpass_hz, view.fs_hz / 2))
+    twin = ax.twinx()
+    twin.semilogy(f_psd[in_view], psd[in_view].mean(axis=1), color="0.8", lw=1.0, zorder=0)
+    twin.set_ylabel("mean PSD of channels ((m/s$^2$)$^2$/Hz)", color="0.5")
+    twin.tick_params(axis="y", colors="0.5")
+    ax.set_zorder(twin.get_zorder() + 1)
+    ax.patch.set_visible(False)
+    shown = st.f_hz <= f_psd[in_view].max()
+    unstable = shown & st.physical & ~st.stable
+    ax.plot(st.f_hz[shown & ~st.physical], st.order[shown & ~st.physical], ".", ms=2,
+            color="0.75", label="rejected")
+    ax.plot(st.f_hz[unstable], st.order[unstable], "x", ms=3, color="tab:orange",
+            label="physical, not stable")
+    ax.plot(st.f_hz[st.stable], st.order[st.stable], "o", ms=3, mfc="none", color="tab:blue",
+            label="stable")
+    for mode in st.modes:
+        ax.axvline(mode.f_hz, color="tab:red", lw=1.0)
+        ax.text(mode.f_hz, 1.01, f"{mode.f_hz:.2f} Hz\n\u03b6 {mode.zeta:.2f}",
+                transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
+    ax.axvspan(st.band.f_lo_hz, st.band.f_hi_hz, color="tab:green", alpha=0.05)
+    ax.set_xlim(0, f_psd[in_view].max())
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("model order (-)")
+    ax.set_title(f"{st.band.name} band, {view.fs_hz:g} Hz", pad=24)
+    ax.legend(loc="lower right", fontsize=7)
+
+
+def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
+    """Draw the stabilization diagrams of all bands to a PNG file.
+
+    Each band gets a panel: poles as frequency vs model order (rejected, physical
+    but unstable, stable), the selected modes as vertical lines labelled with
+    frequency and damping ratio, and the mean power spectral density of the band
+    signal in light grey behind.
+
+    Parameters
+    ----------
+    result : Identification
+        Anything with ``bands``, each having ``band``, ``fs_hz``, ``data`` and
+        ``stabilization`` (see :class:`features.identify.Identification`).
+    path : str or Path
+        Output PNG file.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bands = list(result.bands)
+    fig, axes = plt.subplots(1, len(bands), figsize=(6.5 * len(bands), 5.0), squeeze=False)
+    for ax, view in zip(axes[0], bands, strict=True):
+        _plot_band(ax, view)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
