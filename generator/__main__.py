@@ -6,7 +6,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from features.cli_support import ArgumentParser, parse_corner_values, run_main
+from features.cli_support import ArgumentParser, UsageError, parse_corner_values, run_main
 from features.errors import FeaturesError
 from features.recording import Recording, write_recording
 from generator import presets
@@ -105,6 +105,8 @@ def _dataset(args) -> int:
         store=args.store,
         preset=args.preset,
     )
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
     with tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr) as bar:
         arrays = generate(
             config,

@@ -22,7 +22,8 @@ pressures_bar         (N, 4) float64        all four tyre pressures (bar)
 episode_seed          (N,) uint64           seed of the episode's reset
 <scenario fields>     (N,) or (N, 4)        speed_kmh, road_class, payload_kg, noise,
                                             gain, spring_factor, damper_factor,
-                                            unsprung_factor, tyre_deflation_pct
+                                            unsprung_factor, tyre_deflation_pct,
+                                            car_id (-1: the base car)
 meta                  () str                JSON: generator version, full config,
                                             master seed, feature schema, classes
 ====================  ====================  ===========================================
@@ -60,6 +61,7 @@ _SCENARIO_COLUMNS = (
     "damper_factor",
     "unsprung_factor",
     "tyre_deflation_pct",
+    "car_id",
 )
 
 
@@ -102,10 +104,29 @@ class DatasetConfig:
             raise ParameterError(f"store must be one of {', '.join(STORES)}, got {self.store!r}")
         if self.seed < 0:
             raise ParameterError(f"seed must be a non-negative integer, got {self.seed}")
+        if not (self.duration_s > 0 and self.fs_hz > 0):
+            raise ParameterError(
+                f"duration_s and fs_hz must be positive, got {self.duration_s} and {self.fs_hz}"
+            )
+        if self.store != "raw":
+            shortest = shortest_record_s()
+            if self.duration_s < shortest:
+                raise ParameterError(
+                    f"duration_s = {self.duration_s:g} s is too short for SSI features "
+                    f"(at least {shortest:.1f} s)"
+                )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view."""
         return dataclasses.asdict(self)
+
+
+def shortest_record_s() -> float:
+    """Shortest window the feature extraction accepts with the default bands (s)."""
+    from features.identify import min_duration_s
+    from features.preprocess import DEFAULT_BANDS
+
+    return max(min_duration_s(band, 4) for band in DEFAULT_BANDS)
 
 
 def episode_seeds(seed: int, start: int, stop: int) -> np.ndarray:

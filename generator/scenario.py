@@ -46,6 +46,14 @@ class ScenarioRanges:
         Sensor noise, standard deviation / channel RMS (-).
     gain_error_pct : float
         Per-channel sensor gain error, +- this (%).
+    car_ids : (int, int) or None
+        Draw the car of each drive from the pool of car ids ``lo .. hi - 1`` (see
+        :func:`car_factors`); None drives the base car only. Disjoint id ranges
+        give disjoint fleets (the "unseen cars" test).
+    car_spread_pct : float
+        How much the cars of a pool differ from the base car: masses, inertias,
+        springs, dampers and tyre stiffness each scaled by a factor within +- this
+        (%), fixed per car id.
     """
 
     healthy_share: float = 0.2
@@ -57,6 +65,8 @@ class ScenarioRanges:
     tolerance_pct: float = 3.0
     noise: tuple[float, float] = (0.005, 0.03)
     gain_error_pct: float = 3.0
+    car_ids: tuple[int, int] | None = None
+    car_spread_pct: float = 10.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.healthy_share <= 1.0:
@@ -74,7 +84,9 @@ class ScenarioRanges:
             raise ParameterError(
                 f"road_classes must be ISO 8608 classes A-H, got {self.road_classes}"
             )
-        for name in ("healthy_scatter_pct", "tolerance_pct", "gain_error_pct"):
+        if self.car_ids is not None and not 0 <= self.car_ids[0] < self.car_ids[1]:
+            raise ParameterError(f"car_ids must be a range 0 <= lo < hi, got {self.car_ids}")
+        for name in ("healthy_scatter_pct", "tolerance_pct", "gain_error_pct", "car_spread_pct"):
             if not 0 <= getattr(self, name) < 50:
                 raise ParameterError(f"{name} must lie in [0, 50), got {getattr(self, name)}")
 
@@ -103,6 +115,10 @@ class Scenario:
         Sensor noise / RMS (-).
     gain : 4-tuple of float
         Sensor gains (-).
+    car_id : int
+        Car of the pool (-1: the base car itself).
+    car_spread_pct : float
+        Spread of the pool the car comes from (%).
     """
 
     wheel: str
@@ -116,6 +132,8 @@ class Scenario:
     unsprung_factor: tuple[float, float, float, float]
     noise: float
     gain: tuple[float, float, float, float]
+    car_id: int = -1
+    car_spread_pct: float = 0.0
 
     @property
     def label(self) -> int:
@@ -156,6 +174,42 @@ class Scenario:
         return dataclasses.asdict(self)
 
 
+_CAR_GROUPS = (
+    "sprung_mass_kg",
+    "pitch_inertia_kgm2",
+    "roll_inertia_kgm2",
+    "unsprung_mass_kg",
+    "spring_n_per_m",
+    "damper_ns_per_m",
+    "tyre_stiffness_n_per_m",
+)
+
+
+def car_factors(car_id: int, spread_pct: float) -> dict[str, float]:
+    """Per-parameter-group factors of car ``car_id``: uniform within +- ``spread_pct`` %.
+
+    A car is a function of its id alone (its own ``SeedSequence``), so a pool is
+    the same in every dataset and process. Front and rear axles of a group get the
+    same factor: a car differs from another, not its left from its right.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([car_id, 8608]))
+    factors = rng.uniform(1 - spread_pct / 100, 1 + spread_pct / 100, len(_CAR_GROUPS))
+    return dict(zip(_CAR_GROUPS, (float(f) for f in factors), strict=True))
+
+
+def car_variant(base: VehicleParams, car_id: int, spread_pct: float) -> VehicleParams:
+    """Car ``car_id`` of a pool around ``base`` (``base`` itself for ``car_id < 0``)."""
+    if car_id < 0 or spread_pct == 0:
+        return base
+    changes: dict[str, object] = {}
+    for name, factor in car_factors(car_id, spread_pct).items():
+        value = getattr(base, name)
+        changes[name] = (
+            tuple(v * factor for v in value) if isinstance(value, tuple) else value * factor
+        )
+    return base.replace(**changes)
+
+
 PINNABLE = tuple(f.name for f in dataclasses.fields(Scenario))
 
 
@@ -192,6 +246,8 @@ def draw_scenario(
         "unsprung_factor": quad(1 - tol, 1 + tol),
         "noise": float(rng.uniform(*r.noise)),
         "gain": quad(1 - r.gain_error_pct / 100, 1 + r.gain_error_pct / 100),
+        "car_id": -1 if r.car_ids is None else int(rng.integers(*r.car_ids)),
+        "car_spread_pct": 0.0 if r.car_ids is None else r.car_spread_pct,
     }
     draws.update(pinned)
     wheel = str(draws["wheel"]).lower()
@@ -204,7 +260,8 @@ def draw_scenario(
         tyres = list(draws["tyre_deflation_pct"])  # type: ignore[arg-type]
         tyres[CORNERS.index(wheel)] = float(draws["deflation_pct"])  # type: ignore[arg-type]
         draws["tyre_deflation_pct"] = tuple(tyres)
-    for name in ("speed_kmh", "payload_kg", "noise", "deflation_pct"):
+    for name in ("speed_kmh", "payload_kg", "noise", "deflation_pct", "car_spread_pct"):
         draws[name] = float(draws[name])  # type: ignore[arg-type]
+    draws["car_id"] = int(draws["car_id"])  # type: ignore[arg-type]
     draws["road_class"] = str(draws["road_class"]).upper()
     return Scenario(**draws)  # type: ignore[arg-type]

@@ -159,18 +159,21 @@ def frequency_response(disc: ModalDiscretisation, f_hz: np.ndarray) -> np.ndarra
 
     Every continuous mode contributes ``(a + b q) / (q - E)`` with ``q = exp(2j pi
     f dt)``; the retained half of each conjugate pair also stands for its partner,
-    whose term is the complex conjugate evaluated at ``conj(q)``.
+    whose term is the complex conjugate evaluated at ``conj(q)``. All terms are
+    gathered in one matrix product: ``H = T K`` with ``T`` the (nf, 4r) scalar
+    responses ``1 / (q - E)`` and ``q / (q - E)`` of every pole and ``K`` their
+    (4r, p m) residue matrices.
     """
-    q = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * disc.dt_s)[:, None, None]
+    q = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * disc.dt_s)[:, None]
     half = disc.out / 2.0  # (p, r)
-    a, b, e = disc.in_now[None], disc.in_next[None], disc.decay[None, :, None]
-    term = (a + b * q) / (q - e)  # (nf, r, m)
-    term_conj = (a.conj() + b.conj() * q) / (q - e.conj())
-    return (
-        np.einsum("pr,frm->fpm", half, term)
-        + np.einsum("pr,frm->fpm", half.conj(), term_conj)
-        + disc.feed[None]
-    )
+    p, m = half.shape[0], disc.in_now.shape[1]
+    k_now = np.einsum("pr,rm->rpm", half, disc.in_now).reshape(-1, p * m)
+    k_next = np.einsum("pr,rm->rpm", half, disc.in_next).reshape(-1, p * m)
+    inv = 1.0 / (q - disc.decay[None, :])
+    inv_conj = 1.0 / (q - disc.decay.conj()[None, :])
+    t = np.hstack([inv, q * inv, inv_conj, q * inv_conj])  # (nf, 4r)
+    k = np.vstack([k_now, k_next, k_now.conj(), k_next.conj()])  # (4r, p m)
+    return (t @ k).reshape(-1, p, m) + disc.feed[None]
 
 
 @dataclass(frozen=True)
@@ -316,7 +319,7 @@ def simulate_drives(
     f = np.fft.rfftfreq(n, 1.0 / sensors.fs_hz)
     h = frequency_response(disc, f) + disc.feed_vel[None] * (2j * np.pi * f)[:, None, None]
     # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
-    g = np.ascontiguousarray((h @ weights).transpose(2, 1, 0))  # (2, p, nf)
+    g = np.stack([np.sum(h * weights[:, None, :, i], axis=2).T for i in range(2)])  # (2, p, nf)
     gain = np.asarray(sensors.gain)[:, None]
     drives = []
     for first in range(0, n_drives, _CHUNK):

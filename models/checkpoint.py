@@ -1,0 +1,122 @@
+"""Model checkpoints: one file, loadable with ``torch.load(..., weights_only=True)``.
+
+A checkpoint is a dict of tensors and plain Python values only:
+
+=================  ==========================================================
+key                value
+=================  ==========================================================
+format             ``"tyre-ssi-checkpoint/1"``
+project_version    version of the package that wrote it
+state_dict         the network's weights
+standardiser       ``{"mean": tensor, "scale": tensor}`` of the training split
+feature_schema     ``{"version": ..., "names": [...]}``
+classes            ``["none", "fl", "fr", "rl", "rr"]``
+hyperparameters    the classifier's settings
+config             the training run's configuration
+metrics            validation metrics at save time
+=================  ==========================================================
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from features.io import atomic_write_bytes
+from features.vector import SCHEMA, FeatureSchema
+from generator import __version__
+from generator.params import ParameterError
+from models.classifier import Standardiser, TyreFaultClassifier, TyreNet
+
+FORMAT = "tyre-ssi-checkpoint/1"
+
+
+class CheckpointError(ParameterError):
+    """A checkpoint is missing, corrupted, foreign or incompatible."""
+
+
+def save_checkpoint(
+    model: TyreFaultClassifier,
+    path: str | os.PathLike[str],
+    config: dict[str, Any] | None = None,
+    metrics: dict[str, Any] | None = None,
+) -> None:
+    """Write a fitted classifier with its normaliser, schema and run information, atomically."""
+    payload = {
+        "format": FORMAT,
+        "project_version": __version__,
+        "state_dict": {k: v.detach().cpu() for k, v in model.net_.state_dict().items()},
+        "standardiser": {
+            "mean": torch.from_numpy(model.standardiser_.mean_.copy()),
+            "scale": torch.from_numpy(model.standardiser_.scale_.copy()),
+        },
+        "feature_schema": model.schema_.to_dict(),
+        "classes": list(model.classes_),
+        "hyperparameters": model.get_params(),
+        "config": config or {},
+        "metrics": metrics or {},
+    }
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The raw checkpoint dict (weights-only load), or a clear :class:`CheckpointError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise CheckpointError(f"{path}: not a readable checkpoint ({reason})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(
+            f"{path}: not a checkpoint of this project (format {FORMAT} expected)"
+        )
+    return payload
+
+
+def load_checkpoint(
+    path: str | os.PathLike[str], schema: FeatureSchema = SCHEMA, device: str = "cpu"
+) -> TyreFaultClassifier:
+    """Rebuild a classifier from :func:`save_checkpoint`'s file.
+
+    Raises
+    ------
+    CheckpointError
+        For a missing, corrupted or foreign file, or one whose feature schema is
+        not ``schema`` (features made differently cannot be fed to it).
+    """
+    payload = read_checkpoint(path)
+    stored = FeatureSchema.from_dict(payload["feature_schema"])
+    if stored != schema:
+        raise CheckpointError(
+            f"{path}: trained on feature schema {stored.version} ({len(stored.names)} features), "
+            f"but this version computes {schema.version} ({len(schema.names)}); retrain the model"
+        )
+    params = dict(payload["hyperparameters"])
+    params.pop("device", None)
+    model = TyreFaultClassifier(device=device, **params)
+    model.schema_ = stored
+    model.classes_ = tuple(payload["classes"])
+    model.standardiser_ = Standardiser()
+    model.standardiser_.mean_ = payload["standardiser"]["mean"].numpy().astype(np.float64)
+    model.standardiser_.scale_ = payload["standardiser"]["scale"].numpy().astype(np.float64)
+    hp = model.hp
+    model.net_ = TyreNet(len(stored.names), hp.width, hp.depth, hp.dropout)
+    try:
+        model.net_.load_state_dict(payload["state_dict"])
+    except (RuntimeError, KeyError) as exc:
+        raise CheckpointError(f"{path}: weights do not fit the network ({exc})") from None
+    model.net_.to(device).eval()
+    model.config_ = payload.get("config", {})
+    model.metrics_ = payload.get("metrics", {})
+    return model

@@ -1,0 +1,276 @@
+"""The torch classifier/regressor on SSI feature vectors.
+
+Architecture and choices
+------------------------
+- Inputs: the 61 values of :data:`features.vector.SCHEMA`, standardised with the
+  training split's mean and standard deviation (stored with the model). Values
+  of modes that were not found (NaN) become 0 after standardisation, i.e. the
+  training mean; their ``found`` masks stay inputs.
+- Body: an MLP, ``depth`` hidden layers of ``width`` units (default 2 x 128) with
+  GELU and dropout 0.1 — the inputs are few and tabular, so a small MLP has
+  enough capacity; wider nets did not help on validation.
+- Heads: 5 class logits (none, fl, fr, rl, rr) and 4 deflation outputs, one per
+  wheel (%). The deflation reported is that of the predicted wheel (0 for
+  "none"); only the true wheel's output is trained, on faulty drives.
+- Loss: cross-entropy, with class weights inverse to the class frequencies when
+  ``class_balance`` (the healthy class is rarer than all faults together), plus
+  ``deflation_weight`` x Huber loss of the deflation in units of 10 %.
+- Training: AdamW, mini-batches, early stopping on the validation loss with
+  ``patience`` epochs and the best weights restored. All randomness (weight
+  initialisation, shuffling, dropout, the internal validation split) comes from
+  ``seed`` through a private torch generator: the same seed gives the same model.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from features.vector import SCHEMA, FeatureSchema
+from generator.scenario import FAULT_CLASSES
+
+
+class Standardiser:
+    """Feature standardisation with NaN imputation (scikit-learn style).
+
+    ``fit`` learns ``mean_`` and ``scale_`` ignoring NaN; ``transform`` returns
+    ``(x - mean_) / scale_`` with NaN replaced by 0.
+    """
+
+    def fit(self, x: np.ndarray) -> Standardiser:
+        x = np.asarray(x, dtype=np.float64)
+        finite = np.where(np.isfinite(x), x, np.nan)
+        with warnings.catch_warnings():  # all-NaN columns (a mode never found) are expected
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmean(finite, axis=0)
+            scale = np.nanstd(finite, axis=0)
+        self.mean_ = np.nan_to_num(mean, nan=0.0)
+        self.scale_ = np.where(np.isfinite(scale) & (scale > 1e-9), scale, 1.0)
+        return self
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        z = (np.asarray(x, dtype=np.float64) - self.mean_) / self.scale_
+        return np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+
+
+class TyreNet(nn.Module):
+    """MLP with a class head and a per-wheel deflation head."""
+
+    def __init__(self, n_features: int, width: int = 128, depth: int = 2, dropout: float = 0.1):
+        super().__init__()
+        layers: list[nn.Module] = []
+        size = n_features
+        for _ in range(depth):
+            layers += [nn.Linear(size, width), nn.GELU(), nn.Dropout(dropout)]
+            size = width
+        self.body = nn.Sequential(*layers)
+        self.classes = nn.Linear(size, len(FAULT_CLASSES))
+        self.deflation = nn.Linear(size, len(FAULT_CLASSES) - 1)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.body(x)
+        return self.classes(h), self.deflation(h)
+
+
+@dataclass(frozen=True)
+class Hyperparameters:
+    """Settings of :class:`TyreFaultClassifier` (see the module docstring)."""
+
+    width: int = 128
+    depth: int = 2
+    dropout: float = 0.1
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    batch_size: int = 256
+    max_epochs: int = 300
+    patience: int = 30
+    deflation_weight: float = 1.0
+    class_balance: bool = True
+    val_fraction: float = 0.15
+    seed: int = 0
+
+
+def split_targets(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``y`` as (N, 2) ``[label, deflation_pct]`` -> integer labels and float deflations."""
+    y = np.asarray(y, dtype=np.float64)
+    if y.ndim != 2 or y.shape[1] != 2:
+        raise ValueError(f"y must have shape (n, 2): [label, deflation_pct], got {y.shape}")
+    return y[:, 0].astype(np.int64), y[:, 1]
+
+
+class TyreFaultClassifier:
+    """Faulty wheel and deflation from SSI features (scikit-learn conventions).
+
+    Parameters
+    ----------
+    **hyperparameters
+        Fields of :class:`Hyperparameters` (``width``, ``max_epochs``, ``seed`` ...).
+    device : str
+        ``cpu`` or ``cuda``.
+
+    Attributes
+    ----------
+    classes_ : tuple of str
+        Class names, index = label.
+    standardiser_ : Standardiser
+        Training statistics.
+    net_ : TyreNet
+        The trained network.
+    history_ : list of dict
+        Per-epoch training and validation losses.
+    best_epoch_ : int
+        Epoch whose weights were kept.
+    schema_ : FeatureSchema
+        Feature schema of the training data.
+    """
+
+    def __init__(self, device: str = "cpu", **hyperparameters: object) -> None:
+        self.hp = Hyperparameters(**hyperparameters)  # type: ignore[arg-type]
+        self.device = device
+
+    def get_params(self) -> dict[str, object]:
+        """Hyperparameters as a plain dict (scikit-learn style)."""
+        return {**asdict(self.hp), "device": self.device}
+
+    def _loss(
+        self,
+        logits: torch.Tensor,
+        defl: torch.Tensor,
+        label: torch.Tensor,
+        target: torch.Tensor,
+        weight: torch.Tensor | None,
+    ) -> torch.Tensor:
+        loss = nn.functional.cross_entropy(logits, label, weight=weight)
+        faulty = label > 0
+        if faulty.any():
+            pred = defl[faulty].gather(1, (label[faulty] - 1)[:, None])[:, 0]
+            loss = loss + self.hp.deflation_weight * nn.functional.huber_loss(
+                pred / 10.0, target[faulty] / 10.0
+            )
+        return loss
+
+    def fit(
+        self,
+        X: np.ndarray,
+        y: np.ndarray,
+        X_val: np.ndarray | None = None,
+        y_val: np.ndarray | None = None,
+        schema: FeatureSchema = SCHEMA,
+        progress: Callable[[int, float, float], None] | None = None,
+    ) -> TyreFaultClassifier:
+        """Train on features ``X`` (N, F) and targets ``y`` (N, 2) = [label, deflation_pct].
+
+        Without ``X_val``, ``val_fraction`` of the training rows (seeded) serve for
+        early stopping. ``progress(epoch, train_loss, val_loss)`` is called per epoch.
+        """
+        hp = self.hp
+        X = np.asarray(X, dtype=np.float64)
+        label, deflation = split_targets(y)
+        if X.shape[1] != len(schema.names):
+            raise ValueError(f"X has {X.shape[1]} features, the schema {len(schema.names)}")
+        rng = np.random.default_rng(hp.seed)
+        if X_val is None:
+            order = rng.permutation(len(X))
+            n_val = max(1, int(round(hp.val_fraction * len(X))))
+            val_idx, train_idx = order[:n_val], order[n_val:]
+            X_val, y_val = X[val_idx], np.column_stack([label[val_idx], deflation[val_idx]])
+            X, label, deflation = X[train_idx], label[train_idx], deflation[train_idx]
+        val_label, val_deflation = split_targets(y_val)
+        self.schema_ = schema
+        self.classes_ = FAULT_CLASSES
+        self.standardiser_ = Standardiser().fit(X)
+        tensors = [
+            torch.from_numpy(self.standardiser_.transform(X)),
+            torch.from_numpy(label),
+            torch.from_numpy(deflation.astype(np.float32)),
+        ]
+        val = [
+            torch.from_numpy(self.standardiser_.transform(X_val)).to(self.device),
+            torch.from_numpy(val_label).to(self.device),
+            torch.from_numpy(val_deflation.astype(np.float32)).to(self.device),
+        ]
+        weight = None
+        if hp.class_balance:
+            counts = np.bincount(label, minlength=len(FAULT_CLASSES)).astype(np.float64)
+            w = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(counts), 0.0)
+            weight = torch.tensor(w, dtype=torch.float32, device=self.device)
+        # The whole training draws from torch's generator seeded with ``seed``, inside
+        # fork_rng so that the caller's global random state is left untouched.
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(hp.seed)
+            self._train(tensors, val, weight, progress)
+        self.net_.eval()
+        return self
+
+    def _train(
+        self,
+        tensors: list[torch.Tensor],
+        val: list[torch.Tensor],
+        weight: torch.Tensor | None,
+        progress: Callable[[int, float, float], None] | None,
+    ) -> None:
+        hp = self.hp
+        self.net_ = TyreNet(tensors[0].shape[1], hp.width, hp.depth, hp.dropout).to(self.device)
+        optimiser = torch.optim.AdamW(
+            self.net_.parameters(), lr=hp.lr, weight_decay=hp.weight_decay
+        )
+        best, best_state, waited = np.inf, None, 0
+        self.history_: list[dict[str, float]] = []
+        self.best_epoch_ = 0
+        for epoch in range(hp.max_epochs):
+            self.net_.train()
+            perm = torch.randperm(len(tensors[0]))
+            total = 0.0
+            for start in range(0, len(perm), hp.batch_size):
+                idx = perm[start : start + hp.batch_size]
+                xb, lb, db = (t[idx].to(self.device) for t in tensors)
+                logits, defl = self.net_(xb)
+                loss = self._loss(logits, defl, lb, db, weight)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                total += float(loss.detach()) * len(idx)
+            self.net_.eval()
+            with torch.no_grad():
+                val_loss = float(self._loss(*self.net_(val[0]), val[1], val[2], weight))
+            train_loss = total / len(perm)
+            self.history_.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss})
+            if progress:
+                progress(epoch, train_loss, val_loss)
+            if val_loss < best - 1e-6:
+                best, waited, self.best_epoch_ = val_loss, 0, epoch
+                best_state = {k: v.detach().clone() for k, v in self.net_.state_dict().items()}
+            else:
+                waited += 1
+                if waited >= hp.patience:
+                    break
+        if best_state is not None:
+            self.net_.load_state_dict(best_state)
+
+    def _forward(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = torch.from_numpy(self.standardiser_.transform(X)).to(self.device)
+        with torch.no_grad():
+            logits, defl = self.net_(x)
+        return torch.softmax(logits, dim=1).cpu().numpy(), defl.cpu().numpy()
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """Class probabilities (N, 5), columns in :attr:`classes_` order."""
+        return self._forward(X)[0]
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Most probable class per row (0 none, 1 fl, 2 fr, 3 rl, 4 rr)."""
+        return np.argmax(self.predict_proba(X), axis=1)
+
+    def predict_deflation(self, X: np.ndarray) -> np.ndarray:
+        """Deflation of the predicted wheel (%), 0 where the prediction is "none"."""
+        proba, defl = self._forward(X)
+        label = np.argmax(proba, axis=1)
+        out = np.zeros(len(label))
+        faulty = label > 0
+        out[faulty] = defl[faulty, label[faulty] - 1]
+        return np.clip(out, 0.0, 100.0)

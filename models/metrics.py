@@ -1,0 +1,102 @@
+"""Scores of a diagnosis: what evaluate.py reports and train.py prints."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sklearn.metrics import confusion_matrix, f1_score
+
+from generator.scenario import FAULT_CLASSES
+
+DEFLATION_BINS = ((10.0, 20.0), (20.0, 30.0), (30.0, 40.0), (40.0, 50.0))
+"""Deflation bins (%) of the detection and localisation rates; upper edge included in the last."""
+
+
+def scores(
+    label: np.ndarray,
+    deflation: np.ndarray,
+    predicted: np.ndarray,
+    predicted_deflation: np.ndarray,
+) -> dict[str, Any]:
+    """Accuracy, macro-F1, confusion matrix, false alarms, per-bin rates, deflation MAE.
+
+    Parameters
+    ----------
+    label, deflation : ndarray
+        True class (0 none, 1-4 wheel) and pressure loss (%).
+    predicted, predicted_deflation : ndarray
+        The diagnosis.
+
+    Returns
+    -------
+    dict
+        Plain JSON values (see the keys).
+    """
+    label, predicted = np.asarray(label), np.asarray(predicted)
+    healthy, faulty = label == 0, label > 0
+    correct_wheel = faulty & (predicted == label)
+    bins = []
+    for lo, hi in DEFLATION_BINS:
+        inside = faulty & (deflation >= lo) & ((deflation < hi) | (hi == DEFLATION_BINS[-1][1]))
+        n = int(inside.sum())
+        bins.append(
+            {
+                "bin_pct": [lo, hi],
+                "n": n,
+                "detection_rate": float(np.mean(predicted[inside] > 0)) if n else None,
+                "localisation_accuracy": float(np.mean(predicted[inside] == label[inside]))
+                if n
+                else None,
+            }
+        )
+    errors = np.abs(predicted_deflation[correct_wheel] - deflation[correct_wheel])
+    return {
+        "n": int(label.size),
+        "accuracy": float(np.mean(predicted == label)),
+        "macro_f1": float(
+            f1_score(label, predicted, average="macro", labels=range(len(FAULT_CLASSES)))
+        ),
+        "confusion_matrix": confusion_matrix(
+            label, predicted, labels=range(len(FAULT_CLASSES))
+        ).tolist(),
+        "classes": list(FAULT_CLASSES),
+        "false_alarm_rate": float(np.mean(predicted[healthy] > 0)) if healthy.any() else None,
+        "detection_rate": float(np.mean(predicted[faulty] > 0)) if faulty.any() else None,
+        "bins": bins,
+        "deflation_mae_pct": float(np.mean(errors)) if errors.size else None,
+    }
+
+
+def table(named: dict[str, dict[str, Any]]) -> str:
+    """Side-by-side text table of :func:`scores` results, one column per name."""
+    rows = [("drives", lambda s: f"{s['n']}")]
+    rows += [
+        ("accuracy", lambda s: f"{s['accuracy']:.3f}"),
+        ("macro-F1", lambda s: f"{s['macro_f1']:.3f}"),
+        ("false alarms (healthy)", lambda s: _pct(s["false_alarm_rate"])),
+        ("detection (all faults)", lambda s: _pct(s["detection_rate"])),
+    ]
+    for k, (lo, hi) in enumerate(DEFLATION_BINS):
+        rows.append((f"detect / locate {lo:.0f}-{hi:.0f} %", lambda s, k=k: _bin(s["bins"][k])))
+    rows.append(("deflation MAE (pp)", lambda s: _num(s["deflation_mae_pct"])))
+    width = max(len(r[0]) for r in rows) + 2
+    cols = list(named)
+    lines = ["".ljust(width) + "".join(f"{c:>18s}" for c in cols)]
+    for name, fmt in rows:
+        lines.append(name.ljust(width) + "".join(f"{fmt(named[c]):>18s}" for c in cols))
+    return "\n".join(lines)
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _num(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
+def _bin(b: dict[str, Any]) -> str:
+    if not b["n"]:
+        return "-"
+    return f"{100 * b['detection_rate']:.0f} / {100 * b['localisation_accuracy']:.0f} %"

@@ -1,0 +1,120 @@
+"""Dataset generation: reproducible whatever the workers, atomic, loadable, disjoint splits."""
+
+import numpy as np
+import pytest
+import torch
+from conftest import assert_one_line_error
+
+from features.vector import SCHEMA
+from generator import dataset as ds
+from generator.dataset import DatasetConfig, DatasetError, episode_seeds, generate, load, save
+from models.data import TyreFaultDataset
+
+
+def _equal(a, b):
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return generate(DatasetConfig(episodes=30, seed=4, duration_s=40.0, store="both"), workers=1)
+
+
+def test_same_seed_same_contents_whatever_the_workers(small):
+    config = DatasetConfig(episodes=30, seed=4, duration_s=40.0, store="both")
+    _equal(small, generate(config, workers=2))
+
+
+def test_contents_and_labels(small):
+    assert small["features"].shape == (30, len(SCHEMA.names))
+    assert small["raw"].shape == (30, 8000, 4) and small["raw"].dtype == np.float32
+    healthy = small["label"] == 0
+    assert np.all(small["deflation_pct"][healthy] == 0)
+    assert np.all(
+        (small["deflation_pct"][~healthy] >= 10) & (small["deflation_pct"][~healthy] <= 50)
+    )
+    names = np.array(["none", "fl", "fr", "rl", "rr"])
+    np.testing.assert_array_equal(names[small["label"]], small["wheel"])
+
+
+def test_save_load_round_trip_and_torch_dataset(small, tmp_path):
+    path = tmp_path / "d.npz"
+    save(small, path)
+    assert [p.name for p in tmp_path.iterdir()] == ["d.npz"]
+    loaded = load(path)
+    assert len(loaded) == 30
+    assert loaded.meta["seed"] == 4 and loaded.meta["feature_schema"]["names"] == list(SCHEMA.names)
+    loaded.require_schema(SCHEMA)
+    torch_ds = TyreFaultDataset(path)
+    x, label, deflation = torch_ds[3]
+    assert x.dtype == torch.float32 and x.shape == (len(SCHEMA.names),)
+    assert int(label) == small["label"][3]
+    assert float(deflation) == pytest.approx(small["deflation_pct"][3])
+    raw = TyreFaultDataset(loaded, inputs="raw")
+    assert raw[0][0].shape == (8000, 4)
+
+
+def test_interrupted_generation_leaves_no_file(tmp_path, monkeypatch):
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez", boom)
+    with pytest.raises(KeyboardInterrupt):
+        save({"label": np.zeros(3)}, tmp_path / "d.npz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_splits_with_different_master_seeds_share_no_episode():
+    train, val, test = (set(episode_seeds(s, 0, 2000).tolist()) for s in (1000, 2000, 3000))
+    assert not (train & val) and not (train & test) and not (val & test)
+    # Shards draw the same seeds as one pass.
+    np.testing.assert_array_equal(
+        np.concatenate([episode_seeds(7, 0, 25), episode_seeds(7, 25, 60)]), episode_seeds(7, 0, 60)
+    )
+
+
+def test_wrong_files_are_refused(tmp_path):
+    with pytest.raises(DatasetError, match="no such file"):
+        load(tmp_path / "missing.npz")
+    (tmp_path / "bad.npz").write_text("not a zip")
+    with pytest.raises(DatasetError, match="not a readable dataset"):
+        load(tmp_path / "bad.npz")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(DatasetError, match="not a dataset of this project"):
+        load(tmp_path / "other.npz")
+
+
+def test_cli_writes_a_dataset_and_refuses_bad_arguments(cli, tmp_path):
+    out = tmp_path / "train.npz"
+    args = ["-m", "generator", "dataset", "--episodes", "4", "--seed", "9", "--duration-s", "40"]
+    result = cli(*args, "--out", str(out), "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    assert len(load(out)) == 4
+    assert_one_line_error(cli(*args, "--out", str(out), "--store", "all"), "--store")
+    assert_one_line_error(cli(*args[:-2], "--duration-s", "-1", "--out", str(out)), "duration")
+    bad = cli(
+        "-m",
+        "generator",
+        "dataset",
+        "--episodes",
+        "4",
+        "--seed",
+        "9",
+        "--out",
+        str(out),
+        "--workers",
+        "0",
+    )
+    assert_one_line_error(bad, "workers")
+
+
+def test_dask_backend_matches_local_when_installed():
+    pytest.importorskip("dask.distributed")
+    config = DatasetConfig(episodes=6, seed=2, duration_s=40.0)
+    _equal(generate(config, workers=1), generate(config, workers=1, backend="dask"))
+
+
+def test_shards_cover_all_episodes():
+    assert ds._shards(60) == [(0, 25), (25, 50), (50, 60)]

@@ -1,0 +1,166 @@
+"""The Gymnasium environments: API conformance, reproducibility, ground truth."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import generator  # noqa: F401  (registers the environments)
+from features.vector import SCHEMA
+from generator.env import TyreFaultEnv, TyreFaultOnlineEnv
+from generator.params import ParameterError
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: gym.make("TyreFault-v0", duration_s=5.0),
+        lambda: gym.make("TyreFault-v0", duration_s=40.0, observation="features"),
+        lambda: gym.make("TyreFaultOnline-v0", duration_s=5.0, max_windows=3),
+    ],
+)
+def test_check_env_passes_without_warnings(make):
+    env = make()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_make_vec_matches_single_envs(mode):
+    vec = gym.make_vec("TyreFault-v0", num_envs=2, vectorization_mode=mode, duration_s=4.0)
+    obs, info = vec.reset(seed=[11, 12])
+    for k, seed in enumerate((11, 12)):
+        single, single_info = gym.make("TyreFault-v0", duration_s=4.0).reset(seed=seed)
+        np.testing.assert_array_equal(obs[k], single)
+        assert info["wheel"][k] == single_info["wheel"]
+    _, reward, terminated, truncated, _ = vec.step(np.array([0, 1]))
+    assert reward.shape == (2,) and terminated.all() and not truncated.any()
+    vec.close()
+
+
+def test_same_seed_same_episode_and_different_seed_different_scenario():
+    env = TyreFaultEnv(duration_s=4.0)
+    a, info_a = env.reset(seed=5)
+    b, info_b = env.reset(seed=5)
+    c, info_c = env.reset(seed=6)
+    np.testing.assert_array_equal(a, b)
+    assert info_a == info_b
+    assert info_a["speed_kmh"] != info_c["speed_kmh"]
+    assert not np.array_equal(a, c)
+
+
+def test_pinned_options_are_honoured():
+    env = TyreFaultEnv(duration_s=4.0)
+    pins = {"wheel": "fl", "deflation_pct": 30.0, "speed_kmh": 40.0, "road_class": "B"}
+    _, info = env.reset(seed=1, options=pins)
+    for key, value in pins.items():
+        assert info[key] == value
+    assert info["tyre_deflation_pct"][0] == 30.0
+    assert info["pressures_bar"][0] == pytest.approx(2.2 * 0.7)
+    assert info["label"] == 1
+    _, info = env.reset(seed=1, options={"wheel": "none"})
+    assert info["deflation_pct"] == 0.0 and info["label"] == 0
+    assert all(abs(d) <= 5.0 for d in info["tyre_deflation_pct"])
+    with pytest.raises(ParameterError, match="cannot pin"):
+        env.reset(seed=1, options={"colour": "red"})
+
+
+def test_info_carries_ground_truth_and_reward_scores_the_wheel():
+    env = TyreFaultEnv(duration_s=4.0, healthy_share=0.0)
+    _, info = env.reset(seed=3)
+    for key in (
+        "wheel",
+        "deflation_pct",
+        "pressures_bar",
+        "speed_kmh",
+        "road_class",
+        "payload_kg",
+        "noise",
+        "gain",
+        "spring_factor",
+        "damper_factor",
+        "unsprung_factor",
+        "tyre_deflation_pct",
+        "label",
+    ):
+        assert key in info
+    assert 10.0 <= info["deflation_pct"] <= 50.0
+    env.unwrapped.predicted_deflation_pct = info["deflation_pct"] + 4.0
+    _, reward, terminated, truncated, step_info = env.step(info["label"])
+    assert reward == 1.0 and terminated is True and truncated is False
+    assert step_info["deflation_error_pct"] == pytest.approx(4.0)
+    env.reset(seed=3)
+    _, reward, *_ = env.step((info["label"] % 4) + 1)
+    assert reward == 0.0
+
+
+def test_randomised_ranges_are_constructor_arguments():
+    env = TyreFaultEnv(
+        duration_s=2.0, speed_kmh=(50.0, 50.0), road_classes=("C",), healthy_share=1.0
+    )
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        assert info["speed_kmh"] == 50.0 and info["road_class"] == "C" and info["wheel"] == "none"
+
+
+def test_features_observation_follows_schema():
+    env = TyreFaultEnv(duration_s=40.0, observation="features")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (len(SCHEMA.names),) and obs.dtype == np.float32
+    assert np.all(np.isfinite(obs))
+
+
+@pytest.mark.parametrize("wheel", ["fl", "fr", "rl", "rr"])
+def test_deflated_wheel_lowers_its_hop_frequency_in_the_features(wheel):
+    env = TyreFaultEnv(duration_s=60.0, observation="features")
+    pins = {"speed_kmh": 40.0, "road_class": "B", "noise": 0.0, "payload_kg": 0.0}
+    column = SCHEMA.index(f"wheel_{wheel}.f_hz")
+    found = SCHEMA.index(f"wheel_{wheel}.found")
+    healthy, _ = env.reset(seed=21, options={**pins, "wheel": "none"})
+    faulty, _ = env.reset(seed=21, options={**pins, "wheel": wheel, "deflation_pct": 40.0})
+    assert healthy[found] == 1 and faulty[found] == 1
+    assert faulty[column] < 0.95 * healthy[column]
+
+
+def test_online_episode_leaks_and_rewards_a_timely_declaration():
+    env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=6)
+    pins = {"wheel": "rl", "leak_start_s": 0.0, "leak_rate_pct_per_min": 120.0}
+    _, info = env.reset(seed=2, options=pins)
+    deflations = [info["deflation_pct"]]
+    for _ in range(3):
+        _, reward, terminated, truncated, info = env.step(0)
+        assert reward == 0.0 and not terminated and not truncated
+        deflations.append(info["deflation_pct"])
+    assert deflations == sorted(deflations) and deflations[-1] > 20.0
+    _, reward, terminated, _, _ = env.step(3)  # declare rl
+    assert terminated and 0.5 < reward <= 1.0
+    env.reset(seed=2, options=pins)
+    _, reward, terminated, _, _ = env.step(1)  # declare fl: false alarm
+    assert terminated and reward == -1.0
+
+
+def test_online_episode_truncates_at_drive_length():
+    env = TyreFaultOnlineEnv(duration_s=2.0, max_windows=3)
+    env.reset(seed=0, options={"wheel": "none"})
+    flags = [env.step(0)[3] for _ in range(3)]
+    assert flags == [False, False, True]
+
+
+def test_stable_baselines3_trains_ppo_and_round_trips(tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = TyreFaultEnv(duration_s=40.0, observation="features")
+    sb3_check_env(env)
+    model = sb3.PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu")
+    model.learn(total_timesteps=192)
+    model.save(tmp_path / "ppo")
+    loaded = sb3.PPO.load(tmp_path / "ppo", device="cpu")
+    obs, _ = env.reset(seed=4)
+    a, _ = model.predict(obs, deterministic=True)
+    b, _ = loaded.predict(obs, deterministic=True)
+    assert a == b

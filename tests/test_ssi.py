@@ -1,0 +1,227 @@
+"""Tests of SSI-cov, SSI-data, stabilization and :func:`features.identify.identify`.
+
+The reference system is an analytic three-mass chain (ground - k1 - m1 - k2 -
+m2 - k3 - m3, dampers in parallel) with damped poles at 1.12, 2.88 and 4.33 Hz
+and damping ratios 0.052, 0.106 and 0.140. It is driven by independent white
+forces on the masses and simulated exactly: with the forces held constant over
+each sample interval, ``x[k+1] = expm(A h) x[k] + A^-1 (expm(A h) - I) B u[k]``
+is the exact solution. The outputs are the three accelerations plus 1 % white
+noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.signal import lfilter
+
+from features.errors import FeaturesError, IdentificationError
+from features.identify import identify
+from features.preprocess import BODY, WHEEL, Band
+from features.ssi import ssi_cov, ssi_cov_from_correlations, ssi_data
+from features.stabilization import mac, plot_stabilization, span_mac
+
+MASSES_KG = np.array([2.0, 1.5, 1.0])
+SPRINGS_N_PER_M = np.array([300.0, 400.0, 300.0])
+DAMPERS_NS_PER_M = np.array([5.0, 4.0, 3.0])
+FS_HZ = 40.0
+DURATION_S = 1200.0
+
+CHAIN_BAND = Band(
+    name="chain",
+    f_lo_hz=0.5,
+    f_hi_hz=8.0,
+    fs_hz=FS_HZ,
+    lowpass_hz=15.0,
+    highpass_hz=None,
+    block_rows_s=1.0,
+    lag_offset_s=0.0,
+    orders=tuple(range(6, 31, 2)),
+    n_modes=3,
+)
+"""Whole chain at the simulation rate: no resampling, no filter."""
+
+FILTERED_BAND = dataclasses.replace(
+    CHAIN_BAND, name="filtered", fs_hz=20.0, f_hi_hz=6.0, lowpass_hz=8.0, highpass_hz=0.4
+)
+"""Decimated 40 -> 20 Hz through the FIR, plus the Butterworth high-pass at 0.4 Hz."""
+
+
+def _tridiagonal(values: np.ndarray) -> np.ndarray:
+    out = np.diag(values + np.append(values[1:], 0.0))
+    off = -values[1:]
+    return out + np.diag(off, 1) + np.diag(off, -1)
+
+
+def chain_state_space() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous ``(A, B, C, D)``: forces (N) in, accelerations (m/s^2) out."""
+    m_inv = np.diag(1.0 / MASSES_KG)
+    k, c = _tridiagonal(SPRINGS_N_PER_M), _tridiagonal(DAMPERS_NS_PER_M)
+    a = np.block([[np.zeros((3, 3)), np.eye(3)], [-m_inv @ k, -m_inv @ c]])
+    b = np.vstack([np.zeros((3, 3)), m_inv])
+    return a, b, a[3:], m_inv
+
+
+def chain_modes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Analytic frequencies (Hz), damping ratios (-) and acceleration shapes (3 x 3)."""
+    a, _, c, _ = chain_state_space()
+    lam, vec = np.linalg.eig(a)
+    keep = np.flatnonzero(lam.imag > 0)
+    keep = keep[np.argsort(np.abs(lam[keep]))]
+    lam = lam[keep]
+    return np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam), (c @ vec[:, keep]).T
+
+
+@functools.cache
+def chain_record(seed: int = 1, fs_hz: float = FS_HZ, duration_s: float = DURATION_S) -> np.ndarray:
+    """Exactly simulated accelerations (n, 3) with 1 % noise; cached per argument set."""
+    a, b, c, d = chain_state_space()
+    h = 1.0 / fs_hz
+    ad = expm(a * h)
+    bd = np.linalg.solve(a, (ad - np.eye(6)) @ b)
+    rng = np.random.default_rng(seed)
+    n = int(duration_s * fs_hz)
+    u = rng.standard_normal((n, 3))
+    # Modal form of x[k+1] = Ad x[k] + Bd u[k]: one first-order recursion per eigenvalue.
+    mu, vec = np.linalg.eig(ad)
+    forcing = u @ np.linalg.solve(vec, bd).T
+    eta = np.column_stack([lfilter([0.0, 1.0], [1.0, -m], forcing[:, r]) for r, m in enumerate(mu)])
+    y = (eta @ (c @ vec).T).real + u @ d.T
+    return y + 0.01 * y.std(axis=0) * rng.standard_normal(y.shape)
+
+
+def _assert_modes_match(f_hz: np.ndarray, zeta: np.ndarray, shapes: np.ndarray | None) -> None:
+    f_ref, z_ref, s_ref = chain_modes()
+    assert f_hz.shape == (3,), f"expected 3 modes, got {f_hz}"
+    np.testing.assert_array_less(np.abs(f_hz / f_ref - 1), 0.01)
+    np.testing.assert_array_less(np.abs(zeta / z_ref - 1), 0.10)
+    if shapes is not None:
+        for shape, ref in zip(shapes, s_ref, strict=True):
+            assert mac(shape, ref) >= 0.95
+
+
+@pytest.mark.parametrize("method", ["cov", "data"])
+def test_identifies_chain_frequencies_damping_and_shapes(method: str) -> None:
+    result = identify(chain_record(), FS_HZ, method=method, bands=(CHAIN_BAND,))
+    modes = result.modes
+    _assert_modes_match(
+        np.array([m.f_hz for m in modes]),
+        np.array([m.zeta for m in modes]),
+        np.array([m.shape for m in modes]),
+    )
+
+
+def test_band_filter_and_decimation_do_not_bias_damping() -> None:
+    plain = identify(chain_record(), FS_HZ, bands=(CHAIN_BAND,)).modes
+    filtered = identify(chain_record(), FS_HZ, bands=(FILTERED_BAND,)).modes
+    f_plain, z_plain = (np.array([getattr(m, k) for m in plain]) for k in ("f_hz", "zeta"))
+    f_filt, z_filt = (np.array([getattr(m, k) for m in filtered]) for k in ("f_hz", "zeta"))
+    _assert_modes_match(f_filt, z_filt, None)
+    np.testing.assert_allclose(f_filt, f_plain, rtol=0.005)
+    np.testing.assert_allclose(z_filt, z_plain, rtol=0.05)
+
+
+def test_highpass_poles_are_rejected() -> None:
+    band = dataclasses.replace(FILTERED_BAND, highpass_hz=2.0, f_lo_hz=2.5)
+    result = identify(chain_record(), FS_HZ, bands=(band,))
+    freqs = [m.f_hz for m in result.modes]
+    assert all(f >= band.f_lo_hz for f in freqs)
+    f_ref, _, _ = chain_modes()
+    assert np.min(np.abs(np.array(freqs)[:, None] / f_ref[None, 1:] - 1), axis=0).max() < 0.01
+
+
+def test_ssi_cov_is_exact_on_exact_correlations() -> None:
+    """From the true correlations C A^(k-1) G the method must return the true model."""
+    a, b, c, d = chain_state_space()
+    h = 1.0 / FS_HZ
+    ad = expm(a * h)
+    bd = np.linalg.solve(a, (ad - np.eye(6)) @ b)
+    sigma = ad @ np.zeros((6, 6))
+    for _ in range(4000):  # state covariance by fixed-point iteration of the Lyapunov equation
+        sigma = ad @ sigma @ ad.T + bd @ bd.T
+    g = ad @ sigma @ c.T + bd @ d.T
+    r = np.stack(
+        [c @ sigma @ c.T + d @ d.T]
+        + [c @ np.linalg.matrix_power(ad, k - 1) @ g for k in range(1, 30)]
+    )
+    result = ssi_cov_from_correlations(r, FS_HZ, block_rows=10, orders=(6,))
+    model = result.models[0]
+    f_ref, z_ref, _ = chain_modes()
+    upper = model.mu.imag > 0
+    np.testing.assert_allclose(model.f_hz[upper], f_ref, rtol=1e-8)
+    np.testing.assert_allclose(model.zeta[upper], z_ref, rtol=1e-6)
+    rebuilt = model.C @ np.linalg.matrix_power(model.A, 4) @ model.G
+    np.testing.assert_allclose(rebuilt, r[5], rtol=1e-7, atol=1e-12 * np.abs(r[5]).max())
+
+
+@pytest.mark.parametrize("method", ["cov", "data"])
+def test_models_reproduce_measured_correlations(method: str) -> None:
+    """``C A^(k-1) G`` of a good model order matches the sample correlations."""
+    y = chain_record()[:8000]
+    y = y - y.mean(axis=0)
+    fn = ssi_cov if method == "cov" else ssi_data
+    model = fn(y, FS_HZ, block_rows=20, orders=(6,)).models[0]
+    m = y.shape[0] - 3
+    r3 = y[3 : 3 + m].T @ y[:m] / m
+    np.testing.assert_allclose(
+        model.C @ model.A @ model.A @ model.G, r3, atol=0.1 * np.abs(r3).max()
+    )
+
+
+def test_identification_is_deterministic() -> None:
+    acc = chain_record()[:12000]
+    first, second = (identify(acc, FS_HZ, bands=(CHAIN_BAND,)) for _ in range(2))
+    assert len(first.modes) == len(second.modes) > 0
+    for a, b in zip(first.modes, second.modes, strict=True):
+        assert (a.f_hz, a.zeta, a.order, a.index) == (b.f_hz, b.zeta, b.order, b.index)
+        np.testing.assert_array_equal(a.shape, b.shape)
+    np.testing.assert_array_equal(first.bands[0].ssi.models[-1].A, second.bands[0].ssi.models[-1].A)
+
+
+def test_mac_properties() -> None:
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal(4) + 1j * rng.standard_normal(4)
+    assert mac(a, (0.3 - 2j) * a) == pytest.approx(1.0)
+    assert mac(np.array([1.0, 0, 0, 0]), np.array([0, 1.0, 0, 0])) == 0.0
+    assert mac(np.stack([a, a.conj()]), np.stack([a])).shape == (2, 1)
+    basis = np.array([[1.0, 1, 0, 0], [1.0, -1, 0, 0]])
+    assert span_mac(np.array([1.0, 0.2j, 0, 0]), basis) == pytest.approx(1.0)
+
+
+def test_plot_stabilization_writes_png(tmp_path) -> None:
+    result = identify(chain_record()[:12000], FS_HZ, bands=(CHAIN_BAND, FILTERED_BAND))
+    path = plot_stabilization(result, tmp_path / "stab.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _record_with_nan() -> np.ndarray:
+    acc = np.random.default_rng(0).standard_normal((24000, 4))
+    acc[100, 2] = np.nan
+    return acc
+
+
+@pytest.mark.parametrize(
+    ("acc", "fs_hz", "method", "bands", "match"),
+    [
+        (_record_with_nan(), 200.0, "cov", (BODY, WHEEL), "NaN"),
+        (np.ones((400, 4)), 200.0, "cov", (BODY, WHEEL), "needs at least"),
+        (np.ones((24000, 4)), 40.0, "cov", (WHEEL,), "Nyquist"),
+        (np.ones((24000, 4)), 200.0, "svd", (BODY,), "unknown SSI method"),
+        (np.ones(24000), 200.0, "cov", (BODY,), "shape"),
+        (np.ones((24000, 4)), -1.0, "cov", (BODY,), "fs_hz"),
+    ],
+)
+def test_bad_input_raises_identification_error(acc, fs_hz, method, bands, match) -> None:
+    with pytest.raises(IdentificationError, match=match) as info:
+        identify(acc, fs_hz, method=method, bands=bands)
+    assert isinstance(info.value, FeaturesError) and isinstance(info.value, ValueError)
+
+
+def test_ssi_rejects_orders_above_the_block_rows() -> None:
+    y = chain_record()[:4000]
+    with pytest.raises(IdentificationError, match="exceeds"):
+        ssi_cov(y, FS_HZ, block_rows=4, orders=(20,))

@@ -1,0 +1,186 @@
+"""Train the tyre-fault classifier and fit the thresholded-SSI baseline.
+
+    python train.py                       # built-in defaults, about 2-4 minutes on 2 cores
+    python train.py --train data/train.npz --val data/val.npz --out-dir runs --name mine
+
+With no datasets given, the default training and validation splits are made with
+the Gymnasium generator (``python -m generator dataset`` does the same) and cached
+under ``--cache-dir``, so a second run starts training at once. Splits use
+disjoint master seeds (train 1000, validation 2000; evaluate.py's test split
+3000), so no scenario is in two of them. Writes ``runs/<name>/model.pt`` (the
+network, its normaliser, feature schema, configuration and validation metrics)
+and ``runs/<name>/baseline.json``, and prints the validation scores of both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from features.cli_support import ArgumentParser, UsageError, run_main
+from features.errors import FeaturesError
+from features.io import atomic_write_bytes
+from features.vector import SCHEMA
+from generator.dataset import Dataset, DatasetConfig, generate, load, save
+from generator.params import ParameterError
+from generator.scenario import ScenarioRanges
+from models.baseline import ThresholdBaseline
+from models.checkpoint import save_checkpoint
+from models.classifier import TyreFaultClassifier
+from models.metrics import scores, table
+
+# -- defaults (each is a command-line option) -------------------------------------------------
+TRAIN_EPISODES = 4000
+VAL_EPISODES = 1000
+TRAIN_SEED = 1000  # master seeds of the splits: never shared (evaluate.py uses 3000)
+VAL_SEED = 2000
+DURATION_S = 60.0  # window length of one drive (s)
+FS_HZ = 200.0
+CAR_POOL = (0, 50)  # training fleet: cars 0-49 of the pool; evaluate.py's unseen cars are others
+MAX_EPOCHS = 300
+SEED = 0
+CACHE_DIR = ".cache/datasets"
+OUT_DIR = "runs"
+NAME = "default"
+# ----------------------------------------------------------------------------------------------
+
+PROG = "train.py"
+
+
+def default_ranges(car_pool: tuple[int, int] = CAR_POOL) -> ScenarioRanges:
+    """Randomisation of the default splits: the environment's ranges over a pool of cars."""
+    return ScenarioRanges(car_ids=car_pool)
+
+
+def cached_split(
+    name: str, episodes: int, seed: int, args: argparse.Namespace, ranges: ScenarioRanges
+) -> Dataset:
+    """Load a default split from the cache, or generate and cache it."""
+    config = DatasetConfig(
+        episodes=episodes, seed=seed, duration_s=args.duration_s, fs_hz=args.fs, ranges=ranges
+    )
+    path = Path(args.cache_dir) / f"{name}-seed{seed}-n{episodes}-{_stable_key(config)}.npz"
+    if path.is_file():
+        print(f"{name}: reusing {path}", file=sys.stderr)
+        return load(path)
+    from tqdm import tqdm
+
+    with tqdm(total=episodes, desc=f"{name} drives", unit="drive", file=sys.stderr) as bar:
+        arrays = generate(config, workers=args.workers, progress=bar.update)
+    save(arrays, path)
+    return load(path)
+
+
+def _stable_key(config: DatasetConfig) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()[:10]
+
+
+def targets(data: Dataset) -> np.ndarray:
+    """(N, 2) array of [label, deflation_pct]."""
+    return np.column_stack([data.arrays["label"], data.arrays["deflation_pct"]])
+
+
+def evaluate_on(model: object, data: Dataset) -> dict:
+    x = data.features
+    return scores(
+        data.arrays["label"],
+        data.arrays["deflation_pct"],
+        model.predict(x),
+        model.predict_deflation(x),
+    )
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--train", help="training dataset (.npz); default: generated and cached")
+    parser.add_argument("--val", help="validation dataset (.npz); default: generated and cached")
+    parser.add_argument("--out-dir", default=OUT_DIR)
+    parser.add_argument("--name", default=NAME, help="run name: writes OUT_DIR/NAME/")
+    parser.add_argument("--epochs", type=int, default=MAX_EPOCHS, help="maximum epochs")
+    parser.add_argument("--seed", type=int, default=SEED, help="seed of the network's training")
+    parser.add_argument("--device", default="cpu", help="cpu or cuda (if available)")
+    parser.add_argument("--train-episodes", type=int, default=TRAIN_EPISODES)
+    parser.add_argument("--val-episodes", type=int, default=VAL_EPISODES)
+    parser.add_argument("--duration-s", type=float, default=DURATION_S)
+    parser.add_argument("--fs", type=float, default=FS_HZ)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--cache-dir", default=CACHE_DIR)
+    args = parser.parse_args(argv)
+    if args.epochs < 1:
+        raise UsageError(f"--epochs must be at least 1, got {args.epochs}")
+    if args.device not in ("cpu", "cuda"):
+        raise UsageError(f"--device must be cpu or cuda, got {args.device!r}")
+    if args.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise UsageError("--device cuda: no CUDA device is available here")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    started = time.perf_counter()
+
+    # 1. Data: the given splits, or the default ones (generated once, then cached).
+    ranges = default_ranges()
+    train = (
+        load(args.train)
+        if args.train
+        else cached_split("train", args.train_episodes, TRAIN_SEED, args, ranges)
+    )
+    val = (
+        load(args.val)
+        if args.val
+        else cached_split("val", args.val_episodes, VAL_SEED, args, ranges)
+    )
+    for data in (train, val):
+        data.require_schema(SCHEMA)
+
+    # 2. The network, with early stopping on the validation loss.
+    from tqdm import tqdm
+
+    model = TyreFaultClassifier(device=args.device, max_epochs=args.epochs, seed=args.seed)
+    with tqdm(total=args.epochs, desc="training", unit="epoch", file=sys.stderr) as bar:
+
+        def progress(epoch: int, train_loss: float, val_loss: float) -> None:
+            bar.set_postfix(train=f"{train_loss:.3f}", val=f"{val_loss:.3f}")
+            bar.update(1)
+
+        model.fit(train.features, targets(train), val.features, targets(val), progress=progress)
+
+    # 3. The baseline, on the same training data.
+    baseline = ThresholdBaseline().fit(train.features, targets(train))
+
+    # 4. Validation scores, then the artefacts.
+    metrics = {"model": evaluate_on(model, val), "baseline": evaluate_on(baseline, val)}
+    out = Path(args.out_dir) / args.name
+    config = {
+        "train": train.path,
+        "val": val.path,
+        "train_meta": train.meta["config"],
+        "epochs_run": len(model.history_),
+        "best_epoch": model.best_epoch_,
+        **{k: v for k, v in vars(args).items() if k not in ("train", "val")},
+    }
+    save_checkpoint(model, out / "model.pt", config=config, metrics=metrics)
+    baseline.save(out / "baseline.json")
+    atomic_write_bytes(out / "history.json", json.dumps(model.history_).encode())
+    print(f"validation split ({len(val)} drives, {val.path})")
+    print(table({"model": metrics["model"], "baseline": metrics["baseline"]}))
+    print(
+        f"wrote {out / 'model.pt'} and {out / 'baseline.json'} in {time.perf_counter() - started:.0f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(PROG, main, None, (ParameterError, FeaturesError, OSError, ValueError)))
