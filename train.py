@@ -176,9 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_bytes(out / "history.json", json.dumps(model.history_).encode())
     print(f"validation split ({len(val)} drives, {val.path})")
     print(table({"model": metrics["model"], "baseline": metrics["baseline"]}))
-    print(
-        f"wrote {out / 'model.pt'} and {out / 'baseline.json'} in {time.perf_counter() - started:.0f} s"
-    )
+    elapsed = time.perf_counter() - started
+    print(f"wrote {out / 'model.pt'} and {out / 'baseline.json'} in {elapsed:.0f} s")
     return 0
 
 

@@ -63,6 +63,43 @@ HIGHPASS_ORDER = 4
 
 
 @dataclass(frozen=True)
+class Criteria:
+    """Tolerances of the stabilization diagram and of the mode selection.
+
+    Used by :func:`features.stabilization.stabilize`; each :class:`Band` carries
+    its own. The defaults are looser than the classic 1 % / 5 % / 0.98 for
+    lightly damped structures: for damping ratios of 0.2-0.3 and 1-2 minute
+    records the poles of a true mode move by more than that between orders.
+
+    Parameters
+    ----------
+    tol_f : float
+        Relative frequency difference to the previous order (-), 0.01.
+    tol_zeta : float
+        Relative damping-ratio difference to the previous order (-).
+    mac_min : float
+        Minimum MAC with the previous order's pole (-).
+    zeta_max : float
+        Damping-ratio cap of physical poles (-).
+    mac_weight : float
+        Weight ``w`` of the shape term in the clustering distance (-).
+    cluster_distance : float
+        Cut-off of the clustering distance ``|df| / f + w (1 - MAC)`` (-).
+    min_support : float
+        Fraction of the band's model orders a cluster must have poles from to be
+        selected as a mode (-).
+    """
+
+    tol_f: float = 0.01
+    tol_zeta: float = 0.05
+    mac_min: float = 0.98
+    zeta_max: float = 0.5
+    mac_weight: float = 1.0
+    cluster_distance: float = 0.04
+    min_support: float = 0.3
+
+
+@dataclass(frozen=True)
 class Band:
     """A frequency band identified on its own, with its pre-processing and SSI settings.
 

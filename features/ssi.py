@@ -303,9 +303,26 @@ def ssi_cov_from_correlations(
         b = solve_triangular(r_up[:n, :n], m_shift[:n, :n])  # A in the U coordinates
         a = (b / sq[:, None]) * sq[None, :]
         c = u[:n_ch, :n] * sq
-        g = sq[:, None] * vt[:n, -n_ch:]
+        if lag_offset:
+            g = _fit_g(r, a, c, lag_offset + 2 * block_rows - 1)
+        else:
+            g = sq[:, None] * vt[:n, -n_ch:]
         models.append(_model(n, a, c, g, fs_hz))
     return SsiResult("cov", float(fs_hz), block_rows, lag_offset, s, r[0], tuple(models))
+
+
+def _fit_g(r: np.ndarray, a: np.ndarray, c: np.ndarray, max_lag: int) -> np.ndarray:
+    """Least-squares ``G`` of ``R_k = C A^(k-1) G``, ``k = 1 ... max_lag``.
+
+    With a lag offset the Toeplitz factor holds ``A^k0 G`` instead of ``G``;
+    fitting ``G`` to the correlations avoids inverting ``A^k0``, which is
+    ill-conditioned when ``A`` has fast (spurious) poles.
+    """
+    blocks = [c]
+    for _ in range(max_lag - 1):
+        blocks.append(blocks[-1] @ a)
+    obs = np.vstack(blocks)
+    return np.linalg.lstsq(obs, r[1 : max_lag + 1].reshape(-1, r.shape[2]), rcond=None)[0]
 
 
 def ssi_data(

@@ -32,45 +32,8 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from features.preprocess import Band
+from features.preprocess import Band, Criteria
 from features.ssi import SsiResult
-
-
-@dataclass(frozen=True)
-class Criteria:
-    """Tolerances of the stabilization diagram and of the mode selection.
-
-    The defaults are looser in damping than the classic 1 % / 5 % / 0.98 for
-    lightly damped structures: the variance of an SSI damping estimate grows
-    with the damping ratio, and for zeta 0.2-0.3 and 1-2 minute records the
-    damping of a true mode moves by more than 5 % between orders.
-
-    Parameters
-    ----------
-    tol_f : float
-        Relative frequency difference to the previous order (-), 0.01.
-    tol_zeta : float
-        Relative damping-ratio difference to the previous order (-).
-    mac_min : float
-        Minimum MAC with the previous order's pole (-).
-    zeta_max : float
-        Damping-ratio cap of physical poles (-).
-    mac_weight : float
-        Weight ``w`` of the shape term in the clustering distance (-).
-    cluster_distance : float
-        Cut-off of the clustering distance ``|df| / f + w (1 - MAC)`` (-).
-    min_support : float
-        Fraction of the band's model orders a cluster must have poles from to be
-        selected as a mode (-).
-    """
-
-    tol_f: float = 0.01
-    tol_zeta: float = 0.05
-    mac_min: float = 0.98
-    zeta_max: float = 0.5
-    mac_weight: float = 1.0
-    cluster_distance: float = 0.04
-    min_support: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -284,9 +247,10 @@ def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> S
     ssi : SsiResult
         Models of all orders of the band.
     band : Band
-        Supplies the selection window and the number of expected modes.
+        Supplies the selection window, the number of expected modes and the
+        tolerances (``band.criteria``).
     criteria : Criteria, optional
-        Tolerances; :class:`Criteria` defaults if omitted.
+        Tolerances overriding ``band.criteria``.
 
     Returns
     -------
@@ -294,7 +258,7 @@ def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> S
         At most ``band.n_modes`` modes, chosen by support (number of orders), then
         sorted by frequency.
     """
-    criteria = criteria or Criteria()
+    criteria = criteria or band.criteria
     order, index, f_hz, zeta, shapes = _pole_table(ssi)
     physical = (
         (zeta > 0)

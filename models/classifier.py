@@ -176,7 +176,7 @@ class TyreFaultClassifier:
         rng = np.random.default_rng(hp.seed)
         if X_val is None:
             order = rng.permutation(len(X))
-            n_val = max(1, int(round(hp.val_fraction * len(X))))
+            n_val = max(1, round(hp.val_fraction * len(X)))
             val_idx, train_idx = order[:n_val], order[n_val:]
             X_val, y_val = X[val_idx], np.column_stack([label[val_idx], deflation[val_idx]])
             X, label, deflation = X[train_idx], label[train_idx], deflation[train_idx]
