@@ -27,7 +27,7 @@ from features.cli_support import ArgumentParser, UsageError, run_main
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
-from generator.dataset import Dataset, DatasetConfig, generate, load, save
+from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.params import ParameterError
 from generator.scenario import ScenarioRanges
 from models.baseline import ThresholdBaseline
@@ -58,29 +58,14 @@ def default_ranges(car_pool: tuple[int, int] = CAR_POOL) -> ScenarioRanges:
     return ScenarioRanges(car_ids=car_pool)
 
 
-def cached_split(
+def default_split(
     name: str, episodes: int, seed: int, args: argparse.Namespace, ranges: ScenarioRanges
 ) -> Dataset:
-    """Load a default split from the cache, or generate and cache it."""
+    """A default split, generated once and then reused from the cache."""
     config = DatasetConfig(
         episodes=episodes, seed=seed, duration_s=args.duration_s, fs_hz=args.fs, ranges=ranges
     )
-    path = Path(args.cache_dir) / f"{name}-seed{seed}-n{episodes}-{_stable_key(config)}.npz"
-    if path.is_file():
-        print(f"{name}: reusing {path}", file=sys.stderr)
-        return load(path)
-    from tqdm import tqdm
-
-    with tqdm(total=episodes, desc=f"{name} drives", unit="drive", file=sys.stderr) as bar:
-        arrays = generate(config, workers=args.workers, progress=bar.update)
-    save(arrays, path)
-    return load(path)
-
-
-def _stable_key(config: DatasetConfig) -> str:
-    import hashlib
-
-    return hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()[:10]
+    return cached(config, args.cache_dir, name, workers=args.workers)
 
 
 def targets(data: Dataset) -> np.ndarray:
@@ -135,12 +120,12 @@ def main(argv: list[str] | None = None) -> int:
     train = (
         load(args.train)
         if args.train
-        else cached_split("train", args.train_episodes, TRAIN_SEED, args, ranges)
+        else default_split("train", args.train_episodes, TRAIN_SEED, args, ranges)
     )
     val = (
         load(args.val)
         if args.val
-        else cached_split("val", args.val_episodes, VAL_SEED, args, ranges)
+        else default_split("val", args.val_episodes, VAL_SEED, args, ranges)
     )
     for data in (train, val):
         data.require_schema(SCHEMA)

@@ -3,10 +3,16 @@
 Format
 ------
 Comma-separated UTF-8 text (a byte-order mark is accepted), LF or CRLF line
-ends, ``.csv.gz`` read transparently. One header row with a ``time`` column in
-seconds and the four body-corner channels ``fl``, ``fr``, ``rl``, ``rr`` in
-m/s^2; names are case-insensitive and may come in any order, other columns are
-ignored. Samples must be uniformly spaced.
+ends, optional trailing blank lines, ``.csv.gz`` read transparently. One header
+row with a ``time`` column in seconds and the four body-corner channels ``fl``,
+``fr``, ``rl``, ``rr`` in m/s^2 (or g, or raw units with per-channel factors);
+names are case-insensitive and may come in any order, other columns are ignored
+with a warning. Without a time column the sample rate must be given. Sampling
+must be uniform within 1 % jitter (jitter is resampled onto a uniform grid, with
+a warning); gaps, repeated or backward times, non-numeric, NaN or infinite cells,
+missing, constant or all-zero channels, records shorter than
+:data:`MIN_DURATION_S` and sample rates below :data:`MIN_FS_HZ` are refused with
+one line naming the file and, where it can, the line and column.
 
 Example (what ``python -m generator simulate`` writes)::
 
@@ -17,9 +23,11 @@ Example (what ``python -m generator simulate`` writes)::
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import io
 import os
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +43,11 @@ the 1 s block-row length of the body band."""
 MIN_FS_HZ = 50.0
 """Lowest sample rate accepted (Hz): 2.5x the 20 Hz top of the wheel-hop band."""
 _JITTER_RTOL = 0.01
+UNITS = {"m/s2": 1.0, "g": 9.80665}
+"""Accepted acceleration units and their factor to m/s^2."""
+PLAUSIBLE_RMS_M_S2 = (0.01, 5.0)
+"""Body-acceleration RMS range of a driving car (m/s^2); outside it a unit problem is likely
+(facts.md: 0.05-0.5 m/s^2 on class A-B roads at 40 km/h, a few m/s^2 on rough roads)."""
 
 
 @dataclass(frozen=True)
@@ -49,11 +62,14 @@ class Recording:
         Sample rate (Hz).
     source : str
         Where the data came from (a file name, or ``"<memory>"``).
+    warnings : tuple of str
+        What the reader repaired or found suspicious.
     """
 
     acc: np.ndarray
     fs_hz: float
     source: str = "<memory>"
+    warnings: tuple[str, ...] = ()
 
     @property
     def duration_s(self) -> float:
@@ -93,17 +109,19 @@ class Recording:
             )
         spread = np.ptp(acc, axis=0)
         for name, value, scale in zip(CHANNELS, spread, np.abs(acc).max(axis=0), strict=True):
-            if value <= 1e-12 * max(scale, 1e-300):
-                raise RecordingError(f"{where}: channel {name} is constant (a dead sensor?)")
+            if scale == 0:
+                raise RecordingError(f"{where}: column {name!r} is all zero (a dead sensor?)")
+            if value <= 1e-12 * scale:
+                raise RecordingError(f"{where}: column {name!r} is constant (a dead sensor?)")
         return self
 
 
 def _open_text(path: Path) -> str:
     raw = path.read_bytes()
-    if path.suffix == ".gz":
+    if path.suffix == ".gz" or raw[:2] == b"\x1f\x8b":
         try:
             raw = gzip.decompress(raw)
-        except (OSError, EOFError) as exc:
+        except (OSError, EOFError, zlib.error) as exc:
             raise RecordingError(f"{path}: not a valid gzip file ({exc})") from None
     try:
         return raw.decode("utf-8-sig")
@@ -111,54 +129,165 @@ def _open_text(path: Path) -> str:
         raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start})") from None
 
 
-def read_recording(path: str | os.PathLike[str], validate: bool = True) -> Recording:
+def _header(path: Path, line: str, fs_hz: float | None) -> tuple[list[int], list[str], list[str]]:
+    names = [name.strip().lower() for name in line.split(",")]
+    seen = set()
+    for name in names:
+        if name in seen and name in ("time", *CHANNELS):
+            raise RecordingError(f"{path}: line 1: column {name!r} appears twice")
+        seen.add(name)
+    wanted = ["time", *CHANNELS] if "time" in names else list(CHANNELS)
+    for name in CHANNELS:
+        if name not in names:
+            raise RecordingError(
+                f"{path}: line 1: missing channel column {name!r} (header: {line.strip()!r})"
+            )
+    if "time" not in names and fs_hz is None:
+        raise RecordingError(f"{path}: no 'time' column: give the sample rate (--fs HZ)")
+    extra = [n for n in names if n not in ("time", *CHANNELS)]
+    return [names.index(n) for n in wanted], wanted, extra
+
+
+def _locate_bad_cell(path: Path, rows: list[str], cols: list[int], wanted: list[str], width: int):
+    """Find the first malformed row or cell (slow path, only after a fast parse failed)."""
+    for k, row in enumerate(rows):
+        cells = row.split(",")
+        if len(cells) != width:
+            raise RecordingError(
+                f"{path}: line {k + 2}: {len(cells)} fields where the header has {width}"
+            )
+        for c, name in zip(cols, wanted, strict=True):
+            try:
+                float(cells[c])
+            except ValueError:
+                raise RecordingError(
+                    f"{path}: line {k + 2}, column {name!r}: {cells[c].strip()!r} is not a number"
+                ) from None
+    raise RecordingError(f"{path}: the data rows cannot be parsed")
+
+
+def _uniform(
+    path: Path, time: np.ndarray, acc: np.ndarray, warnings: list[str]
+) -> tuple[np.ndarray, float]:
+    """Check the time column and return samples on a uniform grid with their rate."""
+    steps = np.diff(time)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        k = int(bad[0])
+        what = "is duplicated" if steps[k] == 0 else "goes backwards"
+        raise RecordingError(f"{path}: line {k + 3}: time {time[k + 1]:g} s {what}")
+    dt = float(np.median(steps))
+    deviation = np.abs(steps - dt) / dt
+    worst = int(np.argmax(deviation))
+    if deviation[worst] > _JITTER_RTOL:
+        raise RecordingError(
+            f"{path}: line {worst + 3}: time step {steps[worst]:.6g} s differs by "
+            f"{100 * deviation[worst]:.1f} % from the median {dt:.6g} s (a gap or non-uniform "
+            "sampling; at most 1 % jitter is accepted)"
+        )
+    if deviation[worst] > 1e-6:
+        grid = time[0] + dt * np.arange(time.size)
+        acc = np.column_stack([np.interp(grid, time, acc[:, c]) for c in range(acc.shape[1])])
+        warnings.append(
+            f"sampling jitter up to {100 * deviation[worst]:.2f} %: resampled onto a uniform grid"
+        )
+    return acc, 1.0 / dt
+
+
+def _magnitude_warning(acc: np.ndarray) -> str | None:
+    rms = float(np.sqrt(np.mean((acc - acc.mean(axis=0)) ** 2)))
+    if rms > PLAUSIBLE_RMS_M_S2[1]:
+        return (
+            f"body-acceleration RMS is {rms:.3g} m/s^2, far above what a car body produces "
+            f"({PLAUSIBLE_RMS_M_S2[0]:g}-{PLAUSIBLE_RMS_M_S2[1]:g}): is the file in mm/s^2?"
+        )
+    if rms < PLAUSIBLE_RMS_M_S2[0]:
+        return (
+            f"body-acceleration RMS is {rms:.3g} m/s^2, far below what a driving car produces "
+            f"({PLAUSIBLE_RMS_M_S2[0]:g}-{PLAUSIBLE_RMS_M_S2[1]:g}): is the file in g "
+            "(use --units g) or the car standing still?"
+        )
+    return None
+
+
+def read_recording(
+    path: str | os.PathLike[str],
+    fs_hz: float | None = None,
+    units: str = "m/s2",
+    scale: dict[str, float] | None = None,
+    validate: bool = True,
+) -> Recording:
     """Read a recording file (see the module docstring for the format).
 
     Parameters
     ----------
     path : path-like
         A ``.csv`` or ``.csv.gz`` file. It is only read, never modified.
+    fs_hz : float, optional
+        Sample rate (Hz) for a file without a ``time`` column (ignored otherwise).
+    units : {"m/s2", "g"}
+        Unit of the acceleration columns; ``g`` is converted with 9.80665 m/s^2.
+    scale : dict, optional
+        Per-channel factors (e.g. sensor sensitivities), applied after ``units``.
     validate : bool
         Run :meth:`Recording.validate` on the result.
+
+    Returns
+    -------
+    Recording
+        With :attr:`Recording.warnings` for what was repaired or looks suspicious.
 
     Raises
     ------
     RecordingError
-        With the file name, and the line or column where it can, for anything
+        One line naming the file, and the line or column where it can, for anything
         that does not follow the format.
     """
     path = Path(path)
     if not path.is_file():
         raise RecordingError(f"{path}: no such file")
+    if units not in UNITS:
+        raise RecordingError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
     lines = _open_text(path).splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
     if len(lines) < 2:
         raise RecordingError(f"{path}: needs a header row and data rows")
-    header = [name.strip().lower() for name in lines[0].split(",")]
-    columns = {}
-    for name in ("time", *CHANNELS):
-        if name not in header:
-            raise RecordingError(f"{path}: missing column {name!r} in the header")
-        columns[name] = header.index(name)
+    cols, wanted, extra = _header(path, lines[0], fs_hz)
+    warnings = [f"ignored columns: {', '.join(extra)}"] if extra else []
+    rows = lines[1:]
+    width = len(lines[0].split(","))
     try:
-        table = np.loadtxt(
-            io.StringIO("\n".join(lines[1:])),
-            delimiter=",",
-            usecols=[columns[name] for name in ("time", *CHANNELS)],
-            ndmin=2,
+        table = np.loadtxt(rows, delimiter=",", usecols=cols, ndmin=2, dtype=np.float64)
+        if any(row.count(",") != width - 1 for row in rows):
+            raise ValueError("ragged rows")
+    except ValueError:
+        _locate_bad_cell(path, rows, cols, wanted, width)
+    bad = ~np.isfinite(table)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise RecordingError(
+            f"{path}: line {row + 2}, column {wanted[col]!r}: {table[row, col]} is not a finite number"
         )
-    except ValueError as exc:
-        raise RecordingError(f"{path}: {exc}") from None
-    time = table[:, 0]
-    steps = np.diff(time)
-    if steps.size == 0 or not np.all(np.isfinite(steps)) or np.any(steps <= 0):
-        raise RecordingError(f"{path}: the time column must increase strictly")
-    dt = float(np.median(steps))
-    if np.max(np.abs(steps - dt)) > _JITTER_RTOL * dt:
-        raise RecordingError(f"{path}: sampling is not uniform (time steps vary by more than 1 %)")
-    recording = Recording(acc=table[:, 1:], fs_hz=1.0 / dt, source=str(path))
-    return recording.validate() if validate else recording
+    acc = table[:, -4:]
+    if "time" in wanted:
+        if table.shape[0] < 2:
+            raise RecordingError(f"{path}: needs at least two data rows")
+        acc, rate = _uniform(path, table[:, 0], acc, warnings)
+    else:
+        if not (fs_hz and np.isfinite(fs_hz) and fs_hz > 0):
+            raise RecordingError(f"{path}: the sample rate must be positive, got {fs_hz}")
+        rate = float(fs_hz)
+    acc = acc * UNITS[units]
+    for name, factor in (scale or {}).items():
+        acc[:, CHANNELS.index(name)] *= factor
+    recording = Recording(acc=acc, fs_hz=rate, source=str(path), warnings=tuple(warnings))
+    if validate:
+        recording.validate()
+    note = _magnitude_warning(acc)
+    if note:
+        recording = dataclasses.replace(recording, warnings=(*recording.warnings, note))
+    return recording
 
 
 def write_recording(recording: Recording, path: str | os.PathLike[str]) -> None:

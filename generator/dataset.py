@@ -332,3 +332,24 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     except json.JSONDecodeError:
         raise DatasetError(f"{path}: its metadata is not valid JSON") from None
     return Dataset(arrays=arrays, meta=meta, path=str(path))
+
+
+def config_key(config: DatasetConfig) -> str:
+    """Short stable hash of a configuration, for cache file names."""
+    import hashlib
+
+    text = json.dumps(config.to_dict(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
+def cached(
+    config: DatasetConfig, cache_dir: str | os.PathLike[str], name: str, workers: int = 1
+) -> Dataset:
+    """Load the dataset of ``config`` from ``cache_dir``, or generate (tqdm bar) and cache it."""
+    path = Path(cache_dir) / f"{name}-seed{config.seed}-n{config.episodes}-{config_key(config)}.npz"
+    if not path.is_file():
+        from tqdm import tqdm
+
+        with tqdm(total=config.episodes, desc=f"{name} drives", unit="drive") as bar:
+            save(generate(config, workers=workers, progress=bar.update), path)
+    return load(path)

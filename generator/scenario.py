@@ -91,6 +91,13 @@ class ScenarioRanges:
                 raise ParameterError(f"{name} must lie in [0, 50), got {getattr(self, name)}")
 
 
+def ranges_from_dict(data: Mapping[str, object]) -> ScenarioRanges:
+    """Inverse of ``dataclasses.asdict`` for :class:`ScenarioRanges` (lists back to tuples)."""
+    fields = {f.name for f in dataclasses.fields(ScenarioRanges)}
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in fields}
+    return ScenarioRanges(**values)  # type: ignore[arg-type]
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One drive's ground truth and nuisance values.

@@ -1,0 +1,151 @@
+"""Diagnosing recorded drives: CSV files in, one verdict per file out.
+
+A recording is read and checked (:func:`features.recording.read_recording`),
+resampled to the rate the model was trained at, and cut into consecutive windows
+of the training length (a record shorter than one window but at least
+:data:`features.recording.MIN_DURATION_S` long is analysed whole). Each window is
+identified by SSI and diagnosed; the verdict averages the windows' class
+probabilities, the deflation is the median over the windows that agree with it,
+and the spread across windows is reported. Features far outside the training
+distribution raise an out-of-distribution warning instead of a confident answer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+from scipy.signal import resample_poly
+
+from features.analysis import analyse
+from features.errors import FeaturesError
+from features.recording import CHANNELS, MIN_DURATION_S, Recording, read_recording
+from features.vector import SCHEMA, feature_vector
+from generator.scenario import FAULT_CLASSES
+
+OOD_SIGMA = 6.0
+"""A standardised feature beyond this many training standard deviations is out of distribution."""
+
+
+def resample(recording: Recording, fs_hz: float) -> np.ndarray:
+    """The recording's samples at ``fs_hz`` (polyphase, anti-aliased)."""
+    if abs(recording.fs_hz - fs_hz) < 1e-9 * fs_hz:
+        return recording.acc
+    ratio = Fraction(fs_hz / recording.fs_hz).limit_denominator(1000)
+    return resample_poly(recording.acc, ratio.numerator, ratio.denominator, axis=0)
+
+
+def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:
+    """Consecutive windows of ``window_s``; the whole record if it is shorter than two."""
+    n = round(window_s * fs_hz)
+    if acc.shape[0] < 2 * n:
+        return [acc]
+    return [acc[k : k + n] for k in range(0, acc.shape[0] - n + 1, n)]
+
+
+def out_of_distribution(model: Any, features: np.ndarray) -> list[str]:
+    """Names of found features beyond :data:`OOD_SIGMA` of the training distribution."""
+    std = getattr(model, "standardiser_", None)
+    if std is None:
+        return []
+    z = (features - std.mean_) / std.scale_
+    far = np.isfinite(z) & (np.abs(z) > OOD_SIGMA)
+    # Found masks are binary: a rarely found mode being found is no distribution shift.
+    return [SCHEMA.names[k] for k in np.flatnonzero(far) if not SCHEMA.names[k].endswith(".found")]
+
+
+def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]:
+    """Verdict, probabilities, modes, spread and warnings for one recording."""
+    fs = float(model.config_.get("fs", 200.0))
+    window_s = float(model.config_.get("duration_s", 60.0))
+    acc = resample(recording, fs)
+    warnings = list(recording.warnings)
+    if abs(recording.fs_hz - fs) > 1e-9 * fs:
+        warnings.append(f"resampled from {recording.fs_hz:g} Hz to the model's {fs:g} Hz")
+    parts = windows(acc, fs, window_s)
+    analyses = [analyse(w, fs) for w in parts]
+    x = np.array([feature_vector(a) for a in analyses])
+    proba = predictor.predict_proba(x)
+    deflation = predictor.predict_deflation(x)
+    mean = proba.mean(axis=0)
+    verdict = int(np.argmax(mean))
+    agree = np.argmax(proba, axis=1) == verdict
+    odd = sorted({name for row in x for name in out_of_distribution(model, row)})
+    if odd:
+        warnings.append(
+            f"out of distribution: {len(odd)} feature(s) beyond {OOD_SIGMA:g} sigma of the "
+            f"training data ({', '.join(odd[:4])}{', ...' if len(odd) > 4 else ''}); "
+            "another vehicle or a sensor fault? treat the verdict with caution"
+        )
+    if len(parts) > 1 and agree.mean() < 1:
+        warnings.append(f"windows disagree: {agree.sum()} of {len(parts)} support the verdict")
+    return {
+        "file": recording.source,
+        "wheel": FAULT_CLASSES[verdict],
+        "deflation_pct": float(np.median(deflation[agree])) if verdict else 0.0,
+        "probabilities": {c: float(p) for c, p in zip(FAULT_CLASSES, mean, strict=True)},
+        "windows": len(parts),
+        "spread": {
+            "agreeing_windows": float(agree.mean()),
+            "deflation_std_pct": float(np.std(deflation[agree])) if verdict else 0.0,
+            "probability_std": float(np.std(proba[:, verdict])),
+        },
+        "out_of_distribution": bool(odd),
+        "modes": [m.to_dict() for m in analyses[0].modes],
+        "warnings": warnings,
+        "error": None,
+    }
+
+
+def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
+    """Diagnose every ``args.csv`` file; print lines or JSON; non-zero if any file failed."""
+    results = []
+    for path in args.csv:
+        try:
+            recording = read_recording(
+                path, fs_hz=args.fs, units=args.units, scale=args.scale_factors
+            )
+            results.append(diagnose(recording, predictor, model))
+        except (FeaturesError, OSError) as exc:
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            results.append(
+                {
+                    "file": str(path),
+                    "wheel": None,
+                    "deflation_pct": None,
+                    "probabilities": None,
+                    "modes": [],
+                    "warnings": [],
+                    "error": message,
+                }
+            )
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        for r in results:
+            if r["error"]:
+                print(f"{r['file']}: error: {r['error']}", file=sys.stderr)
+                continue
+            confidence = r["probabilities"][r["wheel"]]
+            flag = "  [out of distribution]" if r["out_of_distribution"] else ""
+            print(
+                f"{r['file']}: {r['wheel']}, deflation {r['deflation_pct']:.1f} %, "
+                f"confidence {confidence:.2f} over {r['windows']} window(s){flag}"
+            )
+            for w in r["warnings"]:
+                print(f"  warning: {w}")
+            if args.modes:
+                for m in r["modes"]:
+                    shape = " ".join(f"{m['shape'][c]:+.2f}" for c in CHANNELS)
+                    print(
+                        f"    {m['label'] or '-':9s} {m['f_hz']:7.3f} Hz  zeta {m['zeta']:.3f}"
+                        f"  energy {m['energy_pct']:6.2f} %  shape {shape}"
+                    )
+    return 1 if any(r["error"] for r in results) else 0
+
+
+__all__ = ["MIN_DURATION_S", "diagnose", "diagnose_files"]
