@@ -163,10 +163,8 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
     for name, result in report["splits"].items():
         print(f"\n{name} ({result['model']['n']} drives, {result['path']})")
         print(table({"model": result["model"], "baseline": result["baseline"]}))
-        ms = result["model"]["inference_ms_per_drive"]
-        print(
-            f"{'inference per drive (ms)':24s}{ms:18.3f}{result['baseline']['inference_ms_per_drive']:18.3f}"
-        )
+        ms = [result[k]["inference_ms_per_drive"] for k in ("model", "baseline")]
+        print(f"{'inference per drive (ms)':24s}{ms[0]:18.3f}{ms[1]:18.3f}")
     if "importance_macro_f1_drop" in report:
         print("\nmacro-F1 drop when a feature group is shuffled (test split):")
         for group, drop in report["importance_macro_f1_drop"]["model"].items():

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.errors import IdentificationError
-from features.preprocess import DEFAULT_BANDS, Band, band_signal, remove_trend
+from features.preprocess import DEFAULT_BANDS, Band, Criteria, band_signal, remove_trend
 from features.ssi import METHODS, MIN_COLUMNS_PER_ROW, SsiResult, run_ssi
-from features.stabilization import Criteria, Mode, Stabilization, stabilize
+from features.stabilization import Mode, Stabilization, stabilize
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,7 @@ def min_duration_s(band: Band, n_channels: int) -> float:
 
 
 def _identify_band(
-    acc: np.ndarray, fs_hz: float, method: str, band: Band, criteria: Criteria
+    acc: np.ndarray, fs_hz: float, method: str, band: Band, criteria: Criteria | None
 ) -> BandIdentification:
     duration = acc.shape[0] / fs_hz
     needed = min_duration_s(band, acc.shape[1])
@@ -116,7 +116,11 @@ def _identify_band(
         )
     y = band_signal(acc, fs_hz, band)
     ssi: SsiResult = run_ssi(
-        y, band.fs_hz, method, band.block_rows(), band.orders,
+        y,
+        band.fs_hz,
+        method,
+        band.block_rows(),
+        band.orders,
         band.lag_offset() if method == "cov" else 0,
     )
     return BandIdentification(band, band.fs_hz, y, ssi, stabilize(ssi, band, criteria))
@@ -143,7 +147,8 @@ def identify(
     bands : sequence of Band
         Bands to identify, default ``(BODY, WHEEL)``.
     criteria : Criteria, optional
-        Stabilization and selection tolerances; :class:`Criteria` defaults if omitted.
+        Stabilization and selection tolerances for every band; if omitted, each
+        band's own ``band.criteria``.
 
     Returns
     -------
@@ -159,7 +164,6 @@ def identify(
         for a band.
     """
     acc = remove_trend(_validated(acc, fs_hz, method))
-    criteria = criteria or Criteria()
     results = tuple(_identify_band(acc, fs_hz, method, band, criteria) for band in bands)
     modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))
     return Identification(method, float(fs_hz), modes, results)

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-from scipy.signal import butter, detrend, firwin, kaiserord, resample_poly, sosfilt
+from scipy.signal import butter, firwin, kaiserord, resample_poly, sosfilt
 
 from features.errors import IdentificationError
 
@@ -64,39 +64,49 @@ HIGHPASS_ORDER = 4
 
 @dataclass(frozen=True)
 class Criteria:
-    """Tolerances of the stabilization diagram and of the mode selection.
+    """Tolerances of the stabilization diagram and of the mode selection of a band.
 
-    Used by :func:`features.stabilization.stabilize`; each :class:`Band` carries
-    its own. The defaults are looser than the classic 1 % / 5 % / 0.98 for
-    lightly damped structures: for damping ratios of 0.2-0.3 and 1-2 minute
-    records the poles of a true mode move by more than that between orders.
+    Used by :func:`features.stabilization.stabilize`; every :class:`Band` carries
+    its own. They are looser than the classic 1 % / 5 % / MAC 0.98 for lightly
+    damped structures because, for damping ratios of 0.2-0.3 and 1-2 minute
+    records, the poles of a true mode move by more than that from one model order
+    to the next (tuned on 120 s drives of the ``paper`` vehicle,
+    ``benchmarks/ssi_accuracy.py``).
 
     Parameters
     ----------
     tol_f : float
-        Relative frequency difference to the previous order (-), 0.01.
+        Largest relative frequency difference to a pole of the previous order for
+        a pole to be stable (-).
     tol_zeta : float
-        Relative damping-ratio difference to the previous order (-).
+        Largest relative damping-ratio difference to that pole (-).
     mac_min : float
-        Minimum MAC with the previous order's pole (-).
+        Smallest MAC between the pole's shape and the shapes of the previous
+        order's poles that satisfy ``tol_f`` and ``tol_zeta`` (the share of the
+        shape in their span, so that a near-degenerate pair whose two shapes rotate
+        from order to order stays stable) (-).
     zeta_max : float
-        Damping-ratio cap of physical poles (-).
+        Damping-ratio cap of physical poles (-); 0.5 because the car's body and
+        wheel-hop modes have damping ratios of 0.21-0.31.
     mac_weight : float
-        Weight ``w`` of the shape term in the clustering distance (-).
+        Weight ``w`` of the shape term in the clustering distance (-). 0 clusters
+        on frequency alone: the shapes of near-degenerate pairs rotate freely, and
+        stability already demands consistent shapes.
     cluster_distance : float
-        Cut-off of the clustering distance ``|df| / f + w (1 - MAC)`` (-).
+        Cut-off of the average-linkage clustering distance
+        ``|f_a - f_b| / max(f_a, f_b) + w (1 - MAC)`` (-).
     min_support : float
-        Fraction of the band's model orders a cluster must have poles from to be
-        selected as a mode (-).
+        Fraction of the band's model orders a cluster must hold stable poles from
+        to be selected as a mode (-).
     """
 
-    tol_f: float = 0.01
-    tol_zeta: float = 0.05
-    mac_min: float = 0.98
+    tol_f: float = 0.02
+    tol_zeta: float = 0.2
+    mac_min: float = 0.9
     zeta_max: float = 0.5
-    mac_weight: float = 1.0
-    cluster_distance: float = 0.04
-    min_support: float = 0.3
+    mac_weight: float = 0.0
+    cluster_distance: float = 0.015
+    min_support: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -135,6 +145,8 @@ class Band:
     n_modes : int
         Number of physical modes expected in the band (-); selection keeps at most
         this many, the best supported first.
+    criteria : Criteria
+        Stabilization and selection tolerances of the band.
     """
 
     name: str
@@ -147,6 +159,7 @@ class Band:
     lag_offset_s: float
     orders: tuple[int, ...]
     n_modes: int
+    criteria: Criteria = Criteria()
 
     def __post_init__(self) -> None:
         if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
@@ -171,29 +184,50 @@ BODY = Band(
     name="body",
     f_lo_hz=0.5,
     f_hi_hz=3.0,
-    fs_hz=20.0,
-    lowpass_hz=5.0,
+    fs_hz=10.0,
+    lowpass_hz=3.5,
     highpass_hz=None,
-    block_rows_s=1.0,
+    block_rows_s=0.8,
     lag_offset_s=0.0,
-    orders=tuple(range(2, 41, 2)),
+    orders=tuple(range(4, 29, 2)),
     n_modes=3,
+    criteria=Criteria(tol_f=0.03, cluster_distance=0.1),
 )
-"""Body modes (bounce, pitch, roll) of a passenger car, 0.5-3 Hz."""
+"""Body modes (bounce, pitch, roll) of a passenger car, 0.5-3 Hz.
+
+Decimated to 10 Hz (FIR pass band to 3.5 Hz, stop band from 5 Hz, so the
+wheel hop near 11 Hz cannot alias into the band). Block rows 0.8 s (8 rows):
+the lags reach 1.6 s, about 1.7 periods of bounce, by which time the
+correlations of the zeta 0.2-0.3 body modes have sunk to the estimation noise
+of a 120 s record (about 3 % of ``R_0`` per lag); longer block rows only add
+noise (2 s broke every open tool tried). Orders 4-28: three modes need 6
+states, the rest models the wheelbase delay and the wheel-hop skirt; the
+Toeplitz matrix (32 x 32) allows up to 28. The selection window ends at 3 Hz,
+below the FIR edge.
+"""
 
 WHEEL = Band(
     name="wheel",
     f_lo_hz=6.0,
     f_hi_hz=20.0,
-    fs_hz=100.0,
-    lowpass_hz=25.0,
+    fs_hz=200.0,
+    lowpass_hz=40.0,
     highpass_hz=4.0,
-    block_rows_s=0.05,
+    block_rows_s=0.12,
     lag_offset_s=0.0,
-    orders=tuple(range(2, 17, 2)),
+    orders=tuple(range(8, 61, 4)),
     n_modes=4,
 )
-"""Wheel-hop modes of a passenger car, 6-20 Hz."""
+"""Wheel-hop modes of a passenger car, 6-20 Hz.
+
+Kept at 200 Hz (a 200 Hz record is not resampled), high-passed at 4 Hz
+(Butterworth, order 4: the body modes lose about 45 dB, the filter's poles sit
+at 4 Hz, outside the 6-20 Hz window). Block rows 0.12 s (24 rows): the
+wheel-hop correlations (zeta about 0.25 at 11 Hz) are gone after about 0.15 s,
+and the lags stay below the 0.25 s wheelbase delay at 40 km/h. Orders 8-60 in
+steps of 4: two near-degenerate pairs need 8 states; the delayed rear input
+needs many more (with exact correlations the pairs converge from about order 30).
+"""
 
 DEFAULT_BANDS: tuple[Band, ...] = (BODY, WHEEL)
 
@@ -211,7 +245,11 @@ def remove_trend(acc: np.ndarray) -> np.ndarray:
     ndarray, shape (n, l)
         Detrended accelerations (m/s^2), float64.
     """
-    return detrend(np.asarray(acc, dtype=float), axis=0, type="linear")
+    acc = np.asarray(acc, dtype=float)
+    t = np.arange(acc.shape[0]) - (acc.shape[0] - 1) / 2.0
+    centred = acc - acc.mean(axis=0)
+    slope = (t @ centred) / max(float(t @ t), np.finfo(float).tiny)
+    return centred - np.outer(t, slope)
 
 
 def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
@@ -286,6 +324,8 @@ def band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
     if (up, down) != (1, 1):
         y = resample_poly(acc, up, down, axis=0, window=anti_alias_fir(fs_hz, band))
     if band.highpass_hz is not None:
-        sos = butter(HIGHPASS_ORDER, band.highpass_hz, btype="highpass", fs=band.fs_hz, output="sos")
+        sos = butter(
+            HIGHPASS_ORDER, band.highpass_hz, btype="highpass", fs=band.fs_hz, output="sos"
+        )
         y = sosfilt(sos, y, axis=0)
     return y - y.mean(axis=0)

@@ -266,8 +266,9 @@ def read_recording(
     bad = ~np.isfinite(table)
     if bad.any():
         row, col = np.argwhere(bad)[0]
+        value = table[row, col]
         raise RecordingError(
-            f"{path}: line {row + 2}, column {wanted[col]!r}: {table[row, col]} is not a finite number"
+            f"{path}: line {row + 2}, column {wanted[col]!r}: {value} is not a finite number"
         )
     acc = table[:, -4:]
     if "time" in wanted:

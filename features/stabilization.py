@@ -23,6 +23,7 @@ spectral density of the band signal.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -183,7 +184,7 @@ def _stable_flags(
 ) -> np.ndarray:
     stable = np.zeros(order.size, dtype=bool)
     orders = np.unique(order)
-    for prev, cur in zip(orders[:-1], orders[1:], strict=True):
+    for prev, cur in itertools.pairwise(orders):
         p = np.flatnonzero((order == prev) & physical)
         for c in np.flatnonzero((order == cur) & physical):
             near = p[
@@ -201,9 +202,7 @@ def _aligned_mean_shape(shapes: np.ndarray, reference: np.ndarray) -> np.ndarray
     return mean / mean[np.argmax(np.abs(mean))]
 
 
-def _clusters(
-    f_hz: np.ndarray, shapes: np.ndarray, criteria: Criteria
-) -> np.ndarray:
+def _clusters(f_hz: np.ndarray, shapes: np.ndarray, criteria: Criteria) -> np.ndarray:
     if f_hz.size < 2:
         return np.zeros(f_hz.size, dtype=int)
     dist = np.abs(np.subtract.outer(f_hz, f_hz)) / np.maximum.outer(f_hz, f_hz)
@@ -261,10 +260,7 @@ def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> S
     criteria = criteria or band.criteria
     order, index, f_hz, zeta, shapes = _pole_table(ssi)
     physical = (
-        (zeta > 0)
-        & (zeta <= criteria.zeta_max)
-        & (f_hz >= band.f_lo_hz)
-        & (f_hz <= band.f_hi_hz)
+        (zeta > 0) & (zeta <= criteria.zeta_max) & (f_hz >= band.f_lo_hz) & (f_hz <= band.f_hi_hz)
     )
     stable = _stable_flags(order, f_hz, zeta, shapes, physical, criteria)
     candidates = np.flatnonzero(stable)
@@ -311,16 +307,42 @@ def _plot_band(ax, view: BandView) -> None:
     ax.patch.set_visible(False)
     shown = st.f_hz <= f_psd[in_view].max()
     unstable = shown & st.physical & ~st.stable
-    ax.plot(st.f_hz[shown & ~st.physical], st.order[shown & ~st.physical], ".", ms=2,
-            color="0.75", label="rejected")
-    ax.plot(st.f_hz[unstable], st.order[unstable], "x", ms=3, color="tab:orange",
-            label="physical, not stable")
-    ax.plot(st.f_hz[st.stable], st.order[st.stable], "o", ms=3, mfc="none", color="tab:blue",
-            label="stable")
+    ax.plot(
+        st.f_hz[shown & ~st.physical],
+        st.order[shown & ~st.physical],
+        ".",
+        ms=2,
+        color="0.75",
+        label="rejected",
+    )
+    ax.plot(
+        st.f_hz[unstable],
+        st.order[unstable],
+        "x",
+        ms=3,
+        color="tab:orange",
+        label="physical, not stable",
+    )
+    ax.plot(
+        st.f_hz[st.stable],
+        st.order[st.stable],
+        "o",
+        ms=3,
+        mfc="none",
+        color="tab:blue",
+        label="stable",
+    )
     for mode in st.modes:
         ax.axvline(mode.f_hz, color="tab:red", lw=1.0)
-        ax.text(mode.f_hz, 1.01, f"{mode.f_hz:.2f} Hz\n\u03b6 {mode.zeta:.2f}",
-                transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
+        ax.text(
+            mode.f_hz,
+            1.01,
+            f"{mode.f_hz:.2f} Hz\n\u03b6 {mode.zeta:.2f}",
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=7,
+        )
     ax.axvspan(st.band.f_lo_hz, st.band.f_hi_hz, color="tab:green", alpha=0.05)
     ax.set_xlim(0, f_psd[in_view].max())
     ax.set_xlabel("frequency (Hz)")

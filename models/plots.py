@@ -56,7 +56,7 @@ def plot_confusion(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
 
 
 def plot_detection(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
-    """Detection rate and wheel-localisation accuracy per deflation bin, with the rules' thresholds."""
+    """Detection rate and wheel localisation per deflation bin, with the rules' thresholds."""
     plt = _figure()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     centres = [0.5 * (lo + hi) for lo, hi in DEFLATION_BINS]

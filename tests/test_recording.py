@@ -42,7 +42,7 @@ def test_reader_accepts_reordered_columns_bom_crlf_and_trailing_blank_lines(tmp_
     ("mutate", "message"),
     [
         (lambda a: a.__setitem__((100, 2), np.nan), "non-finite value in channel rl at sample 100"),
-        (lambda a: a.__setitem__((slice(None), 1), 0.3), "channel fr is constant"),
+        (lambda a: a.__setitem__((slice(None), 1), 0.3), "column .fr. is constant"),
     ],
 )
 def test_validation_refuses_bad_data(mutate, message):
@@ -62,10 +62,10 @@ def test_validation_refuses_short_records_and_low_sample_rates():
 
 def test_reader_refuses_missing_channel_and_bad_time(tmp_path):
     (tmp_path / "a.csv").write_text("time,fl,fr,rl\n0,1,2,3\n0.005,1,2,3\n")
-    with pytest.raises(RecordingError, match="missing column 'rr'"):
+    with pytest.raises(RecordingError, match="missing channel column .rr."):
         read_recording(tmp_path / "a.csv")
     (tmp_path / "b.csv").write_text("time,fl,fr,rl,rr\n0,1,2,3,4\n0,1,2,3,4\n")
-    with pytest.raises(RecordingError, match="increase strictly"):
+    with pytest.raises(RecordingError, match="is duplicated"):
         read_recording(tmp_path / "b.csv")
     with pytest.raises(RecordingError, match="no such file"):
         read_recording(tmp_path / "missing.csv")

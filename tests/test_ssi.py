@@ -21,15 +21,15 @@ from scipy.signal import lfilter
 
 from features.errors import FeaturesError, IdentificationError
 from features.identify import identify
-from features.preprocess import BODY, WHEEL, Band
+from features.preprocess import BODY, WHEEL, Band, Criteria
 from features.ssi import ssi_cov, ssi_cov_from_correlations, ssi_data
 from features.stabilization import mac, plot_stabilization, span_mac
 
 MASSES_KG = np.array([2.0, 1.5, 1.0])
 SPRINGS_N_PER_M = np.array([300.0, 400.0, 300.0])
-DAMPERS_NS_PER_M = np.array([5.0, 4.0, 3.0])
+DAMPERS_NS_PER_M = np.array([10.0, 3.0, 3.0])
 FS_HZ = 40.0
-DURATION_S = 1200.0
+DURATION_S = 2400.0
 
 CHAIN_BAND = Band(
     name="chain",
@@ -40,10 +40,13 @@ CHAIN_BAND = Band(
     highpass_hz=None,
     block_rows_s=1.0,
     lag_offset_s=0.0,
-    orders=tuple(range(6, 31, 2)),
+    orders=tuple(range(4, 17, 2)),
     n_modes=3,
+    criteria=Criteria(tol_f=0.01, tol_zeta=0.05, mac_min=0.98, mac_weight=1.0,
+                      cluster_distance=0.03, min_support=0.3),
 )
-"""Whole chain at the simulation rate: no resampling, no filter."""
+"""Whole chain at the simulation rate: no resampling, no filter; the classic
+1 % / 5 % / MAC 0.98 stability tolerances of lightly damped structures."""
 
 FILTERED_BAND = dataclasses.replace(
     CHAIN_BAND, name="filtered", fs_hz=20.0, f_hi_hz=6.0, lowpass_hz=8.0, highpass_hz=0.4
