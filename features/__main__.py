@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from features.analysis import Analysis, analyse
-from features.cli_support import ArgumentParser, run_main
+from features.cli_support import ArgumentParser, UsageError, run_main
 from features.errors import FeaturesError
 from features.plots import plot_mode_shapes
 from features.recording import read_recording
@@ -26,7 +27,45 @@ def _parser() -> ArgumentParser:
     ssi.add_argument("--method", choices=METHODS, default="cov", help="SSI-cov or SSI-data")
     ssi.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ssi.add_argument("--plot-dir", help="write stabilization.png and mode_shapes.png here")
+    _study_parser(sub)
     return parser
+
+
+def _study_parser(sub) -> None:
+    from features.study import StudyConfig
+    from generator import presets
+
+    d = StudyConfig()
+    study = sub.add_parser(
+        "study", help="reproduce the paper: SSI modes of many drives vs tyre pressure"
+    )
+    study.add_argument("--wheel", choices=("fl", "fr", "rl", "rr"), default=d.wheel)
+    study.add_argument(
+        "--deflations", default="0,10,20,30,40", help="pressure losses in %%, comma-separated"
+    )
+    study.add_argument("--seeds", type=int, default=d.seeds, help="drives per deflation")
+    study.add_argument("--speed-kmh", type=float, default=d.speed_kmh)
+    study.add_argument("--road", default=d.road_class, help="ISO 8608 road class A-H")
+    study.add_argument("--duration-s", type=float, default=d.duration_s, help="drive length (s)")
+    study.add_argument(
+        "--workers", type=int, default=_cores(), help="worker processes (default: all cores)"
+    )
+    study.add_argument("--report", default="study-report", help="output folder")
+    study.add_argument("--preset", choices=sorted(presets.PRESETS), default=d.preset)
+    study.add_argument("--noise", type=float, default=d.noise, help="noise std / channel RMS")
+    study.add_argument("--fs", type=float, default=d.fs_hz, help="sample rate (Hz)")
+    study.add_argument("--method", choices=METHODS, default=d.method, help="SSI-cov or SSI-data")
+    study.add_argument("--seed", type=int, default=d.seed, help="master seed of the roads")
+    study.add_argument(
+        "--sensitivity-durations",
+        default="30,60",
+        help="shorter record lengths (s) also analysed, for the sensitivity table",
+    )
+    study.add_argument(
+        "--stabilization-deflations",
+        default="0,20,30",
+        help="deflations (%%) whose stabilization diagrams are drawn",
+    )
 
 
 def _print_table(analysis: Analysis) -> None:
@@ -67,10 +106,58 @@ def _ssi(args) -> int:
     return 0
 
 
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _numbers(text: str, option: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise UsageError(f"{option} takes comma-separated numbers, got {text!r}") from None
+
+
+def _study(args) -> int:
+    from tqdm import tqdm
+
+    from features.study import StudyConfig, StudyError, format_summary, run_study
+
+    try:
+        config = StudyConfig(
+            preset=args.preset,
+            wheel=args.wheel,
+            deflations_pct=_numbers(args.deflations, "--deflations"),
+            seeds=args.seeds,
+            speed_kmh=args.speed_kmh,
+            road_class=args.road,
+            duration_s=args.duration_s,
+            sensitivity_durations_s=_numbers(args.sensitivity_durations, "--sensitivity-durations"),
+            fs_hz=args.fs,
+            noise=args.noise,
+            method=args.method,
+            seed=args.seed,
+            stabilization_deflations_pct=_numbers(
+                args.stabilization_deflations, "--stabilization-deflations"
+            ),
+            workers=args.workers,
+        )
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    total = config.seeds * len(config.deflations_pct)
+    with tqdm(total=total, unit="drive", desc="study", file=sys.stderr) as bar:
+        result = run_study(config, args.report, progress=bar.update)
+    print(format_summary(result))
+    print(f"wrote {args.report}/study.json and {len(result.figures)} figures", file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = _parser().parse_args(argv)
-    return {"ssi": _ssi}[args.command](args)
+    return {"ssi": _ssi, "study": _study}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from features.energy import energy_shares, mode_variance
+from features.energy import cluster_variance, energy_shares
 from features.identify import Identification, identify
 from features.labels import BodyGeometry, label_modes
 from features.preprocess import DEFAULT_BANDS, Band, remove_trend
@@ -128,7 +128,12 @@ def analyse(
     detrended = remove_trend(np.asarray(acc, dtype=float))
     total = float(np.sum(np.var(detrended, axis=0)))
     found = [(band, mode) for band in ident.bands for mode in band.modes]
-    variances = [mode_variance(band.ssi, mode.order, mode.index) for band, mode in found]
+    variances = []
+    for band in ident.bands:
+        st = band.stabilization
+        for k in range(len(band.modes)):
+            members = np.flatnonzero(st.cluster == k)
+            variances.append(cluster_variance(band.ssi, st.order[members], st.index[members]))
     shares, residual = energy_shares(variances, total)
     labelling = label_modes([m.shape for _, m in found], [b.band.name for b, _ in found], geometry)
     modes = []

@@ -19,6 +19,11 @@ plus an explicit residual sum to 100 %; the residual holds sensor noise, energy
 outside the bands (above 25 Hz, between 5 and 6 Hz) and unidentified modes. A
 share can be slightly negative when close modes' correlation functions
 interfere; it is reported as is.
+
+A single pole's decomposition is sensitive to which model order it comes from
+(a spurious pole next to a physical one can take part of its energy), so a
+selected mode's variance is the median over all the stable poles of its cluster
+in the stabilization diagram (:func:`cluster_variance`).
 """
 
 from __future__ import annotations
@@ -47,6 +52,13 @@ def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
     phi = model.C @ model.psi[:, index]
     g = np.linalg.solve(model.psi, model.G)[index]
     return 2.0 * np.real(phi * g / model.mu[index])
+
+
+def cluster_variance(ssi: SsiResult, orders: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Channel-wise median of :func:`mode_variance` over a cluster's poles ((m/s^2)^2)."""
+    return np.median(
+        [mode_variance(ssi, int(o), int(i)) for o, i in zip(orders, indices, strict=True)], axis=0
+    )
 
 
 def energy_shares(variances: list[np.ndarray], total_variance: float) -> tuple[np.ndarray, float]:

@@ -67,11 +67,17 @@ class Criteria:
     """Tolerances of the stabilization diagram and of the mode selection of a band.
 
     Used by :func:`features.stabilization.stabilize`; every :class:`Band` carries
-    its own. They are looser than the classic 1 % / 5 % / MAC 0.98 for lightly
-    damped structures because, for damping ratios of 0.2-0.3 and 1-2 minute
-    records, the poles of a true mode move by more than that from one model order
-    to the next (tuned on 120 s drives of the ``paper`` vehicle,
-    ``benchmarks/ssi_accuracy.py``).
+    its own. The defaults are far looser than the classic 1 % / 5 % / MAC 0.98 of
+    lightly damped structures: for damping ratios of 0.2-0.3 and 1-2 minute
+    records the poles of a true mode move by several percent in frequency and by
+    tens of percent in damping from one model order to the next, so a strict
+    stability test rejects the physical poles together with the spurious ones
+    (on 120 s drives of the ``paper`` vehicle the strict test found the wheel
+    hop of the rear axle in 45 % of the drives, these tolerances in 75 %;
+    ``benchmarks/ssi_accuracy.py``). Stability is then only a coarse consistency
+    filter; the selection rests on the clustering and on a cluster's support
+    across model orders, which spurious poles, wandering from order to order,
+    do not gather.
 
     Parameters
     ----------
@@ -91,7 +97,7 @@ class Criteria:
     mac_weight : float
         Weight ``w`` of the shape term in the clustering distance (-). 0 clusters
         on frequency alone: the shapes of near-degenerate pairs rotate freely, and
-        stability already demands consistent shapes.
+        noisy shapes of heavily damped modes split true clusters.
     cluster_distance : float
         Cut-off of the average-linkage clustering distance
         ``|f_a - f_b| / max(f_a, f_b) + w (1 - MAC)`` (-).
@@ -100,13 +106,13 @@ class Criteria:
         to be selected as a mode (-).
     """
 
-    tol_f: float = 0.02
-    tol_zeta: float = 0.2
-    mac_min: float = 0.9
+    tol_f: float = 0.05
+    tol_zeta: float = 0.5
+    mac_min: float = 0.5
     zeta_max: float = 0.5
     mac_weight: float = 0.0
     cluster_distance: float = 0.015
-    min_support: float = 0.2
+    min_support: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -147,6 +153,11 @@ class Band:
         this many, the best supported first.
     criteria : Criteria
         Stabilization and selection tolerances of the band.
+    grouping : {"cluster", "rigid_body"}
+        How stable poles are grouped into modes: hierarchical clustering on
+        frequency and MAC, or (four corner channels only) by the rigid-body
+        pattern - heave, pitch or roll - that dominates each pole's shape (see
+        :func:`features.stabilization.stabilize`).
     """
 
     name: str
@@ -160,6 +171,7 @@ class Band:
     orders: tuple[int, ...]
     n_modes: int
     criteria: Criteria = Criteria()
+    grouping: str = "cluster"
 
     def __post_init__(self) -> None:
         if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
@@ -191,7 +203,8 @@ BODY = Band(
     lag_offset_s=0.0,
     orders=tuple(range(4, 29, 2)),
     n_modes=3,
-    criteria=Criteria(tol_f=0.03, cluster_distance=0.1),
+    criteria=Criteria(cluster_distance=0.05),
+    grouping="rigid_body",
 )
 """Body modes (bounce, pitch, roll) of a passenger car, 0.5-3 Hz.
 

@@ -258,7 +258,10 @@ def read_recording(
     rows = lines[1:]
     width = len(lines[0].split(","))
     try:
-        table = np.loadtxt(rows, delimiter=",", usecols=cols, ndmin=2, dtype=np.float64)
+        # loadtxt returns usecols in file order: read sorted, then reorder.
+        ordered = sorted(cols)
+        table = np.loadtxt(rows, delimiter=",", usecols=ordered, ndmin=2, dtype=np.float64)
+        table = table[:, [ordered.index(c) for c in cols]]
         if any(row.count(",") != width - 1 for row in rows):
             raise ValueError("ragged rows")
     except ValueError:

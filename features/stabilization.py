@@ -12,10 +12,11 @@ go through three steps:
    within the tolerances of :class:`Criteria` in frequency, damping ratio and
    MAC.
 3. **Clustering**: stable poles of all orders are grouped by hierarchical
-   clustering (average linkage) on ``d = |f_a - f_b| / max(f_a, f_b) + 1 -
-   MAC(a, b)``; a cluster is a mode if it holds poles from enough orders. The
-   mode's frequency and damping ratio are the medians of its poles, its shape
-   the mean of its poles' phase-aligned shapes.
+   clustering (average linkage) on ``d = |f_a - f_b| / max(f_a, f_b) + w (1 -
+   MAC(a, b))``; a cluster is a mode if it holds poles from enough orders (at
+   most ``band.n_modes`` clusters, the best supported). The mode's frequency
+   and damping ratio are the medians of its poles, its shape the mean of its
+   poles' phase-aligned shapes.
 
 :func:`plot_stabilization` draws the diagram of every band over the power
 spectral density of the band signal.
@@ -238,6 +239,58 @@ def _mode_of(
     )
 
 
+RIGID_BODY_PATTERNS = 0.5 * np.array(
+    [[1, 1, 1, 1], [1, 1, -1, -1], [1, -1, 1, -1], [1, -1, -1, 1]], dtype=float
+)
+"""Orthonormal corner patterns (rows; fl, fr, rl, rr): heave, pitch, roll and warp."""
+RIGID_BODY_WINDOW = 0.08
+"""Poles of a rigid-body group lie within this relative distance of its median frequency."""
+
+
+def rigid_body_shares(shapes: np.ndarray) -> np.ndarray:
+    """Shares of heave, pitch, roll and warp in corner shapes (rows sum to 1) (-)."""
+    proj = np.abs(np.atleast_2d(shapes) @ RIGID_BODY_PATTERNS.T) ** 2
+    return proj / np.maximum(proj.sum(axis=1, keepdims=True), np.finfo(float).tiny)
+
+
+def _rigid_body_groups(
+    candidates: np.ndarray, order: np.ndarray, f_hz: np.ndarray, shapes: np.ndarray, min_orders: int
+) -> list[np.ndarray]:
+    """Group poles by the rigid-body pattern that dominates their shape.
+
+    A heavily damped body mode's pole wanders by several percent from one model
+    order to the next, more than frequency clustering tolerates, but its shape
+    keeps its pattern: heave (all corners in phase), pitch (front against rear)
+    or roll (left against right). Among each pattern's poles, the frequency
+    window of :data:`RIGID_BODY_WINDOW` that holds poles from the most model
+    orders (a one-dimensional density mode; spurious poles scatter, physical
+    ones pile up) is found, re-centred on its median, and its poles, one per
+    order (the one nearest the centre), form that pattern's mode if they come
+    from at least ``min_orders`` orders. Poles dominated by warp, which a rigid
+    body cannot do, are dropped.
+    """
+    dominant = np.argmax(rigid_body_shares(shapes[candidates]), axis=1)
+    groups = []
+    for pattern in range(3):
+        members = candidates[dominant == pattern]
+        if members.size == 0:
+            continue
+        near = np.abs(f_hz[members][:, None] / f_hz[members][None, :] - 1) <= RIGID_BODY_WINDOW
+        support = [np.unique(order[members[near[:, k]]]).size for k in range(members.size)]
+        centre = float(np.median(f_hz[members[near[:, int(np.argmax(support))]]]))
+        members = members[np.abs(f_hz[members] / centre - 1) <= RIGID_BODY_WINDOW]
+        if members.size:
+            centre = float(np.median(f_hz[members]))
+        best: dict[int, int] = {}
+        for k in members:
+            o = int(order[k])
+            if o not in best or abs(f_hz[k] - centre) < abs(f_hz[best[o]] - centre):
+                best[o] = int(k)
+        if len(best) >= min_orders:
+            groups.append(np.array(sorted(best.values())))
+    return groups
+
+
 def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> Stabilization:
     """Build the stabilization diagram of one band and select its physical modes.
 
@@ -263,11 +316,14 @@ def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> S
         (zeta > 0) & (zeta <= criteria.zeta_max) & (f_hz >= band.f_lo_hz) & (f_hz <= band.f_hi_hz)
     )
     stable = _stable_flags(order, f_hz, zeta, shapes, physical, criteria)
-    candidates = np.flatnonzero(stable)
-    labels = _clusters(f_hz[candidates], shapes[candidates], criteria)
     min_orders = max(2, int(np.ceil(criteria.min_support * len(ssi.models))))
-    groups = [candidates[labels == k] for k in np.unique(labels)]
-    groups = [g for g in groups if np.unique(order[g]).size >= min_orders]
+    if band.grouping == "rigid_body" and shapes.shape[1] == 4:
+        groups = _rigid_body_groups(np.flatnonzero(physical), order, f_hz, shapes, min_orders)
+    else:
+        candidates = np.flatnonzero(stable)
+        labels = _clusters(f_hz[candidates], shapes[candidates], criteria)
+        groups = [candidates[labels == k] for k in np.unique(labels)]
+        groups = [g for g in groups if np.unique(order[g]).size >= min_orders]
     groups.sort(key=lambda g: (-np.unique(order[g]).size, float(np.median(f_hz[g]))))
     groups = sorted(groups[: band.n_modes], key=lambda g: float(np.median(f_hz[g])))
     cluster = np.full(order.size, -1)
@@ -297,10 +353,16 @@ def _plot_band(ax, view: BandView) -> None:
     from scipy.signal import welch
 
     st = view.stabilization
-    f_psd, psd = welch(view.data, fs=view.fs_hz, nperseg=min(1024, view.data.shape[0]), axis=0)
+    # Resolution of a tenth of the band's lower edge: smooth, yet finer than any peak.
+    nperseg = min(
+        view.data.shape[0], 2 ** int(np.ceil(np.log2(10 * view.fs_hz / view.band.f_lo_hz)))
+    )
+    f_psd, psd = welch(view.data, fs=view.fs_hz, nperseg=nperseg, axis=0)
     in_view = (f_psd >= 0) & (f_psd <= min(view.band.lowpass_hz, view.fs_hz / 2))
     twin = ax.twinx()
-    twin.semilogy(f_psd[in_view], psd[in_view].mean(axis=1), color="0.8", lw=1.0, zorder=0)
+    mean_psd = psd[in_view].mean(axis=1)
+    twin.semilogy(f_psd[in_view], mean_psd, color="0.8", lw=1.0, zorder=0)
+    twin.set_ylim(mean_psd.max() * 1e-4, mean_psd.max() * 3)
     twin.set_ylabel("mean PSD of channels ((m/s$^2$)$^2$/Hz)", color="0.5")
     twin.tick_params(axis="y", colors="0.5")
     ax.set_zorder(twin.get_zorder() + 1)
@@ -332,12 +394,12 @@ def _plot_band(ax, view: BandView) -> None:
         color="tab:blue",
         label="stable",
     )
-    for mode in st.modes:
+    for k, mode in enumerate(st.modes):
         ax.axvline(mode.f_hz, color="tab:red", lw=1.0)
         ax.text(
             mode.f_hz,
-            1.01,
-            f"{mode.f_hz:.2f} Hz\n\u03b6 {mode.zeta:.2f}",
+            1.01 + 0.07 * (k % 2),
+            f"{mode.f_hz:.2f} Hz, \u03b6 {mode.zeta:.2f}",
             transform=ax.get_xaxis_transform(),
             ha="center",
             va="bottom",
@@ -347,7 +409,7 @@ def _plot_band(ax, view: BandView) -> None:
     ax.set_xlim(0, f_psd[in_view].max())
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("model order (-)")
-    ax.set_title(f"{st.band.name} band, {view.fs_hz:g} Hz", pad=24)
+    ax.set_title(f"{st.band.name} band, {view.fs_hz:g} Hz", pad=40)
     ax.legend(loc="lower right", fontsize=7)
 
 

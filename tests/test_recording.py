@@ -62,7 +62,7 @@ def test_validation_refuses_short_records_and_low_sample_rates():
 
 def test_reader_refuses_missing_channel_and_bad_time(tmp_path):
     (tmp_path / "a.csv").write_text("time,fl,fr,rl\n0,1,2,3\n0.005,1,2,3\n")
-    with pytest.raises(RecordingError, match="missing channel column .rr."):
+    with pytest.raises(RecordingError, match=r"missing channel column .rr."):
         read_recording(tmp_path / "a.csv")
     (tmp_path / "b.csv").write_text("time,fl,fr,rl,rr\n0,1,2,3,4\n0,1,2,3,4\n")
     with pytest.raises(RecordingError, match="is duplicated"):

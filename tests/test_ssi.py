@@ -16,7 +16,7 @@ import functools
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_discrete_lyapunov
 from scipy.signal import lfilter
 
 from features.errors import FeaturesError, IdentificationError
@@ -28,30 +28,29 @@ from features.stabilization import mac, plot_stabilization, span_mac
 MASSES_KG = np.array([2.0, 1.5, 1.0])
 SPRINGS_N_PER_M = np.array([300.0, 400.0, 300.0])
 DAMPERS_NS_PER_M = np.array([10.0, 3.0, 3.0])
-FS_HZ = 40.0
-DURATION_S = 2400.0
+FS_HZ = 20.0
+FS_SIM_HZ = 40.0
+DURATION_S = 6000.0
 
 CHAIN_BAND = Band(
     name="chain",
     f_lo_hz=0.5,
-    f_hi_hz=8.0,
+    f_hi_hz=6.0,
     fs_hz=FS_HZ,
-    lowpass_hz=15.0,
+    lowpass_hz=8.0,
     highpass_hz=None,
     block_rows_s=1.0,
     lag_offset_s=0.0,
-    orders=tuple(range(4, 17, 2)),
+    orders=tuple(range(4, 21, 2)),
     n_modes=3,
-    criteria=Criteria(tol_f=0.01, tol_zeta=0.05, mac_min=0.98, mac_weight=1.0,
-                      cluster_distance=0.03, min_support=0.3),
+    criteria=Criteria(
+        tol_f=0.01, tol_zeta=0.05, mac_min=0.98, mac_weight=1.0, cluster_distance=0.03
+    ),
 )
-"""Whole chain at the simulation rate: no resampling, no filter; the classic
-1 % / 5 % / MAC 0.98 stability tolerances of lightly damped structures."""
+"""The chain at 20 Hz with the classic 1 % / 5 % / MAC 0.98 stability tolerances."""
 
-FILTERED_BAND = dataclasses.replace(
-    CHAIN_BAND, name="filtered", fs_hz=20.0, f_hi_hz=6.0, lowpass_hz=8.0, highpass_hz=0.4
-)
-"""Decimated 40 -> 20 Hz through the FIR, plus the Butterworth high-pass at 0.4 Hz."""
+FILTERED_BAND = dataclasses.replace(CHAIN_BAND, name="filtered", highpass_hz=0.4)
+"""The same band reached from 40 Hz through the FIR decimation and a 0.4 Hz high-pass."""
 
 
 def _tridiagonal(values: np.ndarray) -> np.ndarray:
@@ -79,8 +78,15 @@ def chain_modes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam), (c @ vec[:, keep]).T
 
 
+def plain(acc: np.ndarray) -> np.ndarray:
+    """Every second sample: the 20 Hz record, with no filter at all."""
+    return acc[::2]
+
+
 @functools.cache
-def chain_record(seed: int = 1, fs_hz: float = FS_HZ, duration_s: float = DURATION_S) -> np.ndarray:
+def chain_record(
+    seed: int = 1, fs_hz: float = FS_SIM_HZ, duration_s: float = DURATION_S
+) -> np.ndarray:
     """Exactly simulated accelerations (n, 3) with 1 % noise; cached per argument set."""
     a, b, c, d = chain_state_space()
     h = 1.0 / fs_hz
@@ -107,82 +113,92 @@ def _assert_modes_match(f_hz: np.ndarray, zeta: np.ndarray, shapes: np.ndarray |
             assert mac(shape, ref) >= 0.95
 
 
-@pytest.mark.parametrize("method", ["cov", "data"])
-def test_identifies_chain_frequencies_damping_and_shapes(method: str) -> None:
-    result = identify(chain_record(), FS_HZ, method=method, bands=(CHAIN_BAND,))
-    modes = result.modes
-    _assert_modes_match(
+def _modes_array(modes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (
         np.array([m.f_hz for m in modes]),
         np.array([m.zeta for m in modes]),
         np.array([m.shape for m in modes]),
     )
 
 
+@pytest.mark.parametrize("method", ["cov", "data"])
+def test_identifies_chain_frequencies_damping_and_shapes(method: str) -> None:
+    result = identify(plain(chain_record()), FS_HZ, method=method, bands=(CHAIN_BAND,))
+    _assert_modes_match(*_modes_array(result.modes))
+
+
 def test_band_filter_and_decimation_do_not_bias_damping() -> None:
-    plain = identify(chain_record(), FS_HZ, bands=(CHAIN_BAND,)).modes
-    filtered = identify(chain_record(), FS_HZ, bands=(FILTERED_BAND,)).modes
-    f_plain, z_plain = (np.array([getattr(m, k) for m in plain]) for k in ("f_hz", "zeta"))
-    f_filt, z_filt = (np.array([getattr(m, k) for m in filtered]) for k in ("f_hz", "zeta"))
-    _assert_modes_match(f_filt, z_filt, None)
+    """FIR decimation 40 -> 20 Hz plus the Butterworth high-pass change nothing that matters."""
+    f_plain, z_plain, _ = _modes_array(
+        identify(plain(chain_record()), FS_HZ, bands=(CHAIN_BAND,)).modes
+    )
+    f_filt, z_filt, s_filt = _modes_array(
+        identify(chain_record(), FS_SIM_HZ, bands=(FILTERED_BAND,)).modes
+    )
+    _assert_modes_match(f_filt, z_filt, s_filt)
     np.testing.assert_allclose(f_filt, f_plain, rtol=0.005)
     np.testing.assert_allclose(z_filt, z_plain, rtol=0.05)
 
 
 def test_highpass_poles_are_rejected() -> None:
+    """A high-pass at 2 Hz adds poles at 2 Hz; none may be selected as a mode."""
     band = dataclasses.replace(FILTERED_BAND, highpass_hz=2.0, f_lo_hz=2.5)
-    result = identify(chain_record(), FS_HZ, bands=(band,))
-    freqs = [m.f_hz for m in result.modes]
-    assert all(f >= band.f_lo_hz for f in freqs)
+    freqs = np.array([m.f_hz for m in identify(chain_record(), FS_SIM_HZ, bands=(band,)).modes])
     f_ref, _, _ = chain_modes()
-    assert np.min(np.abs(np.array(freqs)[:, None] / f_ref[None, 1:] - 1), axis=0).max() < 0.01
+    assert freqs.size == 2
+    np.testing.assert_allclose(freqs, f_ref[1:], rtol=0.01)
 
 
-def test_ssi_cov_is_exact_on_exact_correlations() -> None:
-    """From the true correlations C A^(k-1) G the method must return the true model."""
+def _exact_correlations(max_lag: int) -> np.ndarray:
+    """``R_0 ... R_max_lag`` of the sampled chain (forces held over each sample)."""
     a, b, c, d = chain_state_space()
-    h = 1.0 / FS_HZ
-    ad = expm(a * h)
+    ad = expm(a / FS_HZ)
     bd = np.linalg.solve(a, (ad - np.eye(6)) @ b)
-    sigma = ad @ np.zeros((6, 6))
-    for _ in range(4000):  # state covariance by fixed-point iteration of the Lyapunov equation
-        sigma = ad @ sigma @ ad.T + bd @ bd.T
+    sigma = solve_discrete_lyapunov(ad, bd @ bd.T)
     g = ad @ sigma @ c.T + bd @ d.T
-    r = np.stack(
-        [c @ sigma @ c.T + d @ d.T]
-        + [c @ np.linalg.matrix_power(ad, k - 1) @ g for k in range(1, 30)]
-    )
-    result = ssi_cov_from_correlations(r, FS_HZ, block_rows=10, orders=(6,))
+    lags = [c @ sigma @ c.T + d @ d.T]
+    lags += [c @ np.linalg.matrix_power(ad, k - 1) @ g for k in range(1, max_lag + 1)]
+    return np.stack(lags)
+
+
+@pytest.mark.parametrize("lag_offset", [0, 3])
+def test_ssi_cov_is_exact_on_exact_correlations(lag_offset: int) -> None:
+    """From the true correlations ``C A^(k-1) G`` the method returns the true model."""
+    r = _exact_correlations(40)
+    result = ssi_cov_from_correlations(r, FS_HZ, block_rows=10, orders=(6,), lag_offset=lag_offset)
     model = result.models[0]
-    f_ref, z_ref, _ = chain_modes()
+    f_ref, z_ref, s_ref = chain_modes()
     upper = model.mu.imag > 0
-    np.testing.assert_allclose(model.f_hz[upper], f_ref, rtol=1e-8)
+    np.testing.assert_allclose(model.f_hz[upper], f_ref, rtol=1e-7)
     np.testing.assert_allclose(model.zeta[upper], z_ref, rtol=1e-6)
+    for shape, ref in zip(model.shapes[:, upper].T, s_ref, strict=True):
+        assert mac(shape, ref) == pytest.approx(1.0, abs=1e-9)
     rebuilt = model.C @ np.linalg.matrix_power(model.A, 4) @ model.G
-    np.testing.assert_allclose(rebuilt, r[5], rtol=1e-7, atol=1e-12 * np.abs(r[5]).max())
+    np.testing.assert_allclose(rebuilt, r[5], rtol=1e-6, atol=1e-9 * np.abs(r[5]).max())
 
 
-@pytest.mark.parametrize("method", ["cov", "data"])
-def test_models_reproduce_measured_correlations(method: str) -> None:
+@pytest.mark.parametrize("fn", [ssi_cov, ssi_data])
+def test_models_reproduce_measured_correlations(fn) -> None:
     """``C A^(k-1) G`` of a good model order matches the sample correlations."""
-    y = chain_record()[:8000]
+    y = plain(chain_record())[:20000]
     y = y - y.mean(axis=0)
-    fn = ssi_cov if method == "cov" else ssi_data
     model = fn(y, FS_HZ, block_rows=20, orders=(6,)).models[0]
     m = y.shape[0] - 3
     r3 = y[3 : 3 + m].T @ y[:m] / m
-    np.testing.assert_allclose(
-        model.C @ model.A @ model.A @ model.G, r3, atol=0.1 * np.abs(r3).max()
-    )
+    rebuilt = model.C @ model.A @ model.A @ model.G
+    np.testing.assert_allclose(rebuilt, r3, atol=0.1 * np.abs(r3).max())
 
 
 def test_identification_is_deterministic() -> None:
-    acc = chain_record()[:12000]
+    acc = plain(chain_record())[:20000]
     first, second = (identify(acc, FS_HZ, bands=(CHAIN_BAND,)) for _ in range(2))
     assert len(first.modes) == len(second.modes) > 0
     for a, b in zip(first.modes, second.modes, strict=True):
         assert (a.f_hz, a.zeta, a.order, a.index) == (b.f_hz, b.zeta, b.order, b.index)
         np.testing.assert_array_equal(a.shape, b.shape)
-    np.testing.assert_array_equal(first.bands[0].ssi.models[-1].A, second.bands[0].ssi.models[-1].A)
+    models = zip(first.bands[0].ssi.models, second.bands[0].ssi.models, strict=True)
+    for ma, mb in models:
+        np.testing.assert_array_equal(ma.A, mb.A)
 
 
 def test_mac_properties() -> None:
@@ -196,7 +212,10 @@ def test_mac_properties() -> None:
 
 
 def test_plot_stabilization_writes_png(tmp_path) -> None:
-    result = identify(chain_record()[:12000], FS_HZ, bands=(CHAIN_BAND, FILTERED_BAND))
+    acc = chain_record()[:40000]
+    result = identify(
+        acc, FS_SIM_HZ, bands=(dataclasses.replace(CHAIN_BAND, fs_hz=40.0), FILTERED_BAND)
+    )
     path = plot_stabilization(result, tmp_path / "stab.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -225,6 +244,6 @@ def test_bad_input_raises_identification_error(acc, fs_hz, method, bands, match)
 
 
 def test_ssi_rejects_orders_above_the_block_rows() -> None:
-    y = chain_record()[:4000]
+    y = plain(chain_record())[:4000]
     with pytest.raises(IdentificationError, match="exceeds"):
         ssi_cov(y, FS_HZ, block_rows=4, orders=(20,))

@@ -1,0 +1,91 @@
+"""Accuracy of the SSI features on simulated drives of the ``paper`` vehicle.
+
+For every seed and record length a drive is simulated (ISO 8608 class B road,
+40 km/h, 200 Hz, 1 % sensor noise) and analysed with
+:func:`features.analysis.analyse`, the pipeline the models use: a mode is
+*found* when a mode with its label is identified. Frequencies and damping ratios
+are compared with the model's damped poles (``f_hz = |lambda| / 2 pi``,
+:func:`generator.modal_analysis`), body-mode shapes by MAC.
+
+``--inputs independent`` replaces the road by four independent white road
+velocities (same level, no left/right coherence, no front/rear delay): the
+input output-only SSI assumes. The difference between the two runs is the bias
+that a real road's coloured input causes (see README, "SSI accuracy").
+
+    python benchmarks/ssi_accuracy.py [--seeds 20] [--durations 120 60 30] [--inputs road]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
+
+from features.analysis import analyse
+from features.stabilization import mac
+from generator import RoadSpec, modes_by_label, presets, simulate_drive
+from generator.model import state_space
+from generator.road import track_weights, unit_phasors
+from generator.simulate import discretise, frequency_response
+
+LABELS = ("bounce", "pitch", "roll", "wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
+FS = 200.0
+
+
+def independent_inputs_drive(seed: int, duration_s: float) -> np.ndarray:
+    """Body accelerations under four independent white road velocities (1 % noise)."""
+    params = presets.paper()
+    n = round(duration_s * FS)
+    f = np.fft.rfftfreq(n, 1 / FS)
+    h = frequency_response(discretise(state_space(params, inputs="road_disp"), 1 / FS), f)
+    amp = np.abs(track_weights(RoadSpec(), n, FS, params.wheelbase_m, 1.4)[:, 0, 0])
+    rng = np.random.default_rng(seed)
+    spectra = amp[None] * unit_phasors(rng, (4, f.size))
+    acc = np.fft.irfft(np.einsum("fpm,mf->pf", h, spectra), n=n).T
+    return acc + rng.standard_normal(acc.shape) * 0.01 * acc.std(axis=0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--durations", type=float, nargs="+", default=[120.0, 60.0, 30.0])
+    parser.add_argument("--inputs", choices=("road", "independent"), default="road")
+    parser.add_argument("--method", choices=("cov", "data"), default="cov")
+    args = parser.parse_args()
+    ref = modes_by_label(presets.paper())
+    setup = f"{args.inputs} inputs, 40 km/h, class B, 200 Hz, 1 % noise"
+    print(f"SSI-{args.method}, paper preset, {setup}")
+    print("errors: median absolute (signed) relative error vs the model's damped poles")
+    for duration in args.durations:
+        rows = {label: [] for label in LABELS}
+        for seed in range(args.seeds):
+            if args.inputs == "road":
+                acc = simulate_drive(
+                    presets.paper(), duration_s=duration, noise=0.01, seed=seed
+                ).acc
+            else:
+                acc = independent_inputs_drive(seed, duration)
+            for label, mode in analyse(acc, FS, method=args.method).by_label().items():
+                r = ref[label]
+                shape = np.array(list(r.shape.values()))
+                rows[label].append(
+                    (mode.f_hz / r.f_hz - 1, mode.zeta / r.zeta - 1, mac(mode.shape, shape))
+                )
+        print(f"\n{duration:g} s records, {args.seeds} drives")
+        print(f"{'mode':9s} {'found':>6s} {'freq error':>18s} {'damping error':>18s} {'MAC':>6s}")
+        for label in LABELS:
+            v = np.array(rows[label])
+            if v.size == 0:
+                print(f"{label:9s} {0:6.0%}")
+                continue
+            df, dz = v[:, 0] * 100, v[:, 1] * 100
+            print(
+                f"{label:9s} {len(v) / args.seeds:6.0%} "
+                f"{np.median(np.abs(df)):7.2f}% ({np.median(df):+6.2f}%) "
+                f"{np.median(np.abs(dz)):7.1f}% ({np.median(dz):+6.1f}%) {np.median(v[:, 2]):6.3f}"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,238 @@
+"""Experimental CSV recordings: accepted variants, refused files, fuzzing, the CLI."""
+
+import gzip
+import json
+
+import numpy as np
+import pytest
+from conftest import assert_one_line_error, run_cli
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from features.errors import RecordingError
+from features.recording import Recording, read_recording, write_recording
+from generator import presets, simulate_drive
+from generator.dataset import DatasetConfig, generate
+from models.checkpoint import save_checkpoint
+from models.classifier import TyreFaultClassifier
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("csvmodel")
+    data = generate(DatasetConfig(episodes=60, seed=21, duration_s=40.0), workers=2)
+    y = np.column_stack([data["label"], data["deflation_pct"]])
+    model = TyreFaultClassifier(max_epochs=10, seed=0).fit(data["features"], y)
+    save_checkpoint(model, folder / "model.pt", config={"duration_s": 40.0, "fs": 200.0})
+    from models.baseline import ThresholdBaseline
+
+    ThresholdBaseline().fit(data["features"], y).save(folder / "baseline.json")
+    return folder / "model.pt"
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("csv")
+    drive = simulate_drive(presets.paper().with_deflation(fr=30), duration_s=45, noise=0.01, seed=2)
+    path = folder / "clean.csv"
+    write_recording(Recording(acc=drive.acc, fs_hz=200.0), path)
+    return path
+
+
+def _predict(model_path, *files, extra=()):
+    result = run_cli(
+        "evaluate.py", "--model", str(model_path), "--csv", *map(str, files), "--json", *extra
+    )
+    return result, json.loads(result.stdout) if result.stdout.strip() else None
+
+
+def _rows(path):
+    lines = path.read_text().splitlines()
+    return lines[0].split(","), [line.split(",") for line in lines[1:]]
+
+
+def _write(path, header, rows, sep="\n"):
+    path.write_text(sep.join([",".join(header), *(",".join(r) for r in rows)]) + sep)
+    return path
+
+
+def test_accepted_variants_predict_like_the_clean_file(model_path, clean, tmp_path):
+    header, rows = _rows(clean)
+    order = [0, 4, 2, 3, 1]
+    variants = {
+        "crlf_bom.csv": None,
+        "reordered.csv": None,
+        "extra.csv": None,
+        "gz.csv.gz": None,
+        "g.csv": None,
+    }
+    (tmp_path / "crlf_bom.csv").write_bytes(
+        b"\xef\xbb\xbf" + clean.read_bytes().replace(b"\n", b"\r\n") + b"\r\n"
+    )
+    _write(
+        tmp_path / "reordered.csv",
+        [header[k].upper() for k in order],
+        [[r[k] for k in order] for r in rows],
+    )
+    _write(tmp_path / "extra.csv", [*header, "speed"], [[*r, "40"] for r in rows])
+    (tmp_path / "gz.csv.gz").write_bytes(gzip.compress(clean.read_bytes()))
+    _write(
+        tmp_path / "g.csv",
+        header,
+        [[r[0], *(repr(float(v) / 9.80665) for v in r[1:])] for r in rows],
+    )
+    result, ref = _predict(model_path, clean)
+    assert result.returncode == 0, result.stderr
+    for name in variants:
+        extra = ("--units", "g") if name == "g.csv" else ()
+        result, out = _predict(model_path, tmp_path / name, extra=extra)
+        assert result.returncode == 0, (name, result.stderr)
+        # Byte-level variants carry the same numbers; g carries them rounded differently
+        # (1e-16 relative), which may move SSI poles by as much.
+        tol = (0.5, 0.02) if name == "g.csv" else (1e-9, 1e-9)
+        assert out[0]["wheel"] == ref[0]["wheel"], name
+        assert out[0]["deflation_pct"] == pytest.approx(ref[0]["deflation_pct"], abs=tol[0]), name
+        for c, p in ref[0]["probabilities"].items():
+            assert out[0]["probabilities"][c] == pytest.approx(p, abs=tol[1]), name
+    _, out = _predict(model_path, tmp_path / "extra.csv")
+    assert any("ignored columns: speed" in w for w in out[0]["warnings"])
+
+
+def test_no_time_column_needs_fs_and_other_rates_are_resampled(model_path, clean, tmp_path):
+    header, rows = _rows(clean)
+    no_time = _write(tmp_path / "notime.csv", header[1:], [r[1:] for r in rows])
+    result, _ = _predict(model_path, no_time)
+    assert result.returncode != 0
+    result, out = _predict(model_path, no_time, extra=("--fs", "200"))
+    assert result.returncode == 0 and out[0]["error"] is None
+    drive = simulate_drive(presets.paper(), duration_s=45, fs_hz=256.0, noise=0.01, seed=3)
+    write_recording(Recording(acc=drive.acc, fs_hz=256.0), tmp_path / "fs256.csv")
+    result, out = _predict(model_path, tmp_path / "fs256.csv")
+    assert result.returncode == 0, result.stderr
+    assert any("resampled from 256 Hz" in w for w in out[0]["warnings"])
+
+
+def test_jitter_within_one_percent_is_resampled_with_a_warning(clean, tmp_path):
+    header, rows = _rows(clean)
+    rng = np.random.default_rng(0)
+    jittered = [
+        [repr(float(r[0]) + (rng.uniform(-2e-5, 2e-5) if k else 0)), *r[1:]]
+        for k, r in enumerate(rows)
+    ]
+    rec = read_recording(_write(tmp_path / "jitter.csv", header, jittered))
+    assert any("jitter" in w for w in rec.warnings)
+    np.testing.assert_allclose(rec.fs_hz, 200.0, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda h, r: (h, r[:100] + r[140:]), "line 102: time step"),
+        (lambda h, r: (h, [*r[:50], r[49], *r[50:]]), "line 52: time 0.245 s is duplicated"),
+        (
+            lambda h, r: (h, [*r[:10], [r[10][0], "nan", *r[10][2:]], *r[11:]]),
+            "line 12, column 'fl'",
+        ),
+        (
+            lambda h, r: (h, [*r[:10], [r[10][0], r[10][1], "inf", *r[10][3:]], *r[11:]]),
+            "column 'fr'",
+        ),
+        (
+            lambda h, r: (h, [*r[:7], [r[7][0], "abc", *r[7][2:]], *r[8:]]),
+            "line 9, column 'fl': 'abc'",
+        ),
+        (lambda h, r: (h[:4], [x[:4] for x in r]), "missing channel column 'rr'"),
+        (lambda h, r: (h, [[x[0], x[1], x[2], "0", x[4]] for x in r]), "column 'rl' is all zero"),
+        (lambda h, r: (h, [[x[0], x[1], x[2], x[3], "0.5"] for x in r]), "column 'rr' is constant"),
+        (lambda h, r: (h, r[:2000]), "SSI needs at least 20 s"),
+        (
+            lambda h, r: (h, [[repr(float(x[0]) * 5), *x[1:]] for x in r]),
+            "too low for the wheel-hop",
+        ),
+        (lambda h, r: (h, [*r[:5], r[5][:3], *r[6:]]), "line 7: 3 fields"),
+    ],
+)
+def test_refused_files_name_the_problem(model_path, clean, tmp_path, mutate, message):
+    header, rows = _rows(clean)
+    bad = _write(tmp_path / "bad.csv", *mutate(header, rows))
+    before = bad.read_bytes()
+    result = run_cli("evaluate.py", "--model", str(model_path), "--csv", str(bad))
+    assert_one_line_error(result, "bad.csv", message)
+    assert bad.read_bytes() == before  # inputs are never modified
+
+
+def test_one_bad_file_does_not_stop_the_others(model_path, clean, tmp_path):
+    missing = tmp_path / "missing.csv"
+    result, out = _predict(model_path, clean, missing)
+    assert result.returncode != 0
+    assert out[0]["error"] is None and out[0]["wheel"] in ("none", "fl", "fr", "rl", "rr")
+    assert "no such file" in out[1]["error"]
+    for key in ("file", "wheel", "deflation_pct", "probabilities", "modes", "warnings", "error"):
+        assert key in out[0]
+
+
+def test_implausible_magnitude_warns_about_units(clean, tmp_path):
+    header, rows = _rows(clean)
+    mm = _write(
+        tmp_path / "mm.csv", header, [[r[0], *(repr(float(v) * 1000) for v in r[1:])] for r in rows]
+    )
+    assert any("mm/s^2" in w for w in read_recording(mm).warnings)
+    assert any(
+        "--units g" in w
+        for w in read_recording(mm, scale={"fl": 1e-6, "fr": 1e-6, "rl": 1e-6, "rr": 1e-6}).warnings
+    )
+
+
+def test_long_record_is_analysed_in_windows(model_path, tmp_path):
+    drive = simulate_drive(presets.paper(), duration_s=130, noise=0.01, seed=4)
+    write_recording(Recording(acc=drive.acc, fs_hz=200.0), tmp_path / "long.csv")
+    result, out = _predict(model_path, tmp_path / "long.csv")
+    assert result.returncode == 0, result.stderr
+    assert out[0]["windows"] == 3
+    assert set(out[0]["spread"]) == {"agreeing_windows", "deflation_std_pct", "probability_std"}
+
+
+def test_baseline_can_be_asked_for(model_path, clean):
+    result, out = _predict(model_path, clean, extra=("--baseline",))
+    assert result.returncode == 0, result.stderr
+    assert out[0]["wheel"] in ("none", "fl", "fr", "rl", "rr")
+
+
+_CELL = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.text(alphabet="0123456789.-eE+ nai,", max_size=6),
+    st.just(""),
+)
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    header=st.lists(
+        st.sampled_from(["time", "fl", "fr", "rl", "rr", "x", "TIME", "Fl", ""]),
+        min_size=0,
+        max_size=7,
+    ),
+    rows=st.lists(st.lists(_CELL, min_size=0, max_size=7), min_size=0, max_size=30),
+    newline=st.sampled_from(["\n", "\r\n"]),
+    bom=st.booleans(),
+)
+def test_reader_never_fails_with_a_foreign_exception(tmp_path, header, rows, newline, bom):
+    text = newline.join([",".join(header), *(",".join(r) for r in rows)])
+    path = tmp_path / "fuzz.csv"
+    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + text.encode())
+    try:
+        rec = read_recording(path, fs_hz=200.0)
+    except RecordingError:
+        return
+    assert rec.acc.ndim == 2 and rec.acc.shape[1] == 4 and np.all(np.isfinite(rec.acc))
+
+
+def test_reader_rejects_random_bytes(tmp_path):
+    rng = np.random.default_rng(1)
+    for k in range(20):
+        path = tmp_path / f"b{k}.csv"
+        path.write_bytes(rng.integers(0, 256, 200, dtype=np.uint8).tobytes())
+        with pytest.raises(RecordingError):
+            read_recording(path)

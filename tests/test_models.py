@@ -1,0 +1,218 @@
+"""Classifier, baseline, checkpoints, train.py and evaluate.py."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from conftest import assert_one_line_error
+
+from features.vector import SCHEMA, FeatureSchema
+from generator.dataset import DatasetConfig, generate, save
+from generator.scenario import ScenarioRanges
+from models.baseline import ThresholdBaseline
+from models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from models.classifier import TyreFaultClassifier
+from models.metrics import scores
+
+
+def _synthetic(n=600, seed=0):
+    """Features with a planted signal: the faulty wheel's hop frequency drops."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 1.0, (n, len(SCHEMA.names)))
+    label = rng.integers(0, 5, n)
+    deflation = np.where(label > 0, rng.uniform(10, 50, n), 0.0)
+    for k, wheel in enumerate(("fl", "fr", "rl", "rr")):
+        col = SCHEMA.index(f"wheel_{wheel}.f_hz")
+        x[:, col] = 10.7 + rng.normal(0, 0.05, n) - np.where(label == k + 1, 0.035 * deflation, 0)
+    return x, np.column_stack([label, deflation])
+
+
+@pytest.fixture(scope="module")
+def easy_split():
+    """A small, easy split: noise off, 40 % deflations, one speed and road."""
+    ranges = ScenarioRanges(
+        deflation_pct=(40.0, 40.0),
+        noise=(0.0, 0.0),
+        speed_kmh=(40.0, 40.0),
+        road_classes=("B",),
+        payload_kg=(0.0, 0.0),
+        gain_error_pct=0.0,
+    )
+    train = generate(
+        DatasetConfig(episodes=150, seed=11, duration_s=40.0, ranges=ranges), workers=2
+    )
+    test = generate(DatasetConfig(episodes=60, seed=12, duration_s=40.0, ranges=ranges), workers=2)
+    return train, test
+
+
+def _xy(arrays):
+    return arrays["features"], np.column_stack([arrays["label"], arrays["deflation_pct"]])
+
+
+def test_classifier_learns_a_planted_signal_and_is_reproducible():
+    x, y = _synthetic()
+    xt, yt = _synthetic(seed=1)
+    a = TyreFaultClassifier(max_epochs=60, seed=3).fit(x, y)
+    b = TyreFaultClassifier(max_epochs=60, seed=3).fit(x, y)
+    assert np.mean(a.predict(xt) == yt[:, 0]) > 0.9
+    np.testing.assert_array_equal(a.predict_proba(xt), b.predict_proba(xt))
+    faulty = (yt[:, 0] > 0) & (a.predict(xt) == yt[:, 0])
+    assert np.mean(np.abs(a.predict_deflation(xt)[faulty] - yt[faulty, 1])) < 5.0
+    proba = a.predict_proba(xt)
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, rtol=1e-5)
+
+
+def test_baseline_finds_the_planted_signal():
+    x, y = _synthetic()
+    xt, yt = _synthetic(seed=1)
+    base = ThresholdBaseline().fit(x, y)
+    assert np.mean(base.predict(xt)[yt[:, 0] > 0] == yt[yt[:, 0] > 0, 0]) > 0.8
+    assert base.predict_proba(xt).shape == (len(xt), 5)
+
+
+def test_classifier_learns_on_an_easy_simulated_split(easy_split):
+    train, test = easy_split
+    model = TyreFaultClassifier(max_epochs=150, seed=0).fit(*_xy(train))
+    x, y = _xy(test)
+    accuracy = np.mean(model.predict(x) == y[:, 0])
+    assert accuracy > 0.6  # chance is 0.2 (five classes)
+
+
+def test_checkpoint_round_trip_predicts_identically(tmp_path):
+    x, y = _synthetic()
+    model = TyreFaultClassifier(max_epochs=5, seed=0).fit(x, y)
+    save_checkpoint(model, tmp_path / "m.pt", config={"duration_s": 60.0}, metrics={"f1": 1.0})
+    payload = torch.load(tmp_path / "m.pt", weights_only=True)
+    for key in (
+        "state_dict",
+        "standardiser",
+        "feature_schema",
+        "classes",
+        "config",
+        "metrics",
+        "project_version",
+        "hyperparameters",
+    ):
+        assert key in payload
+    back = load_checkpoint(tmp_path / "m.pt")
+    np.testing.assert_array_equal(back.predict_proba(x), model.predict_proba(x))
+    np.testing.assert_array_equal(back.predict_deflation(x), model.predict_deflation(x))
+
+
+def test_bad_checkpoints_are_refused(tmp_path):
+    with pytest.raises(CheckpointError, match="no such file"):
+        load_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"\x00garbage" * 10)
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"weights": torch.zeros(3)}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="not a checkpoint of this project"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    x, y = _synthetic(n=100)
+    model = TyreFaultClassifier(max_epochs=2).fit(x, y)
+    save_checkpoint(model, tmp_path / "m.pt")
+    other = FeatureSchema(version="ssi-modes/0", names=SCHEMA.names[:-1])
+    with pytest.raises(CheckpointError, match="feature schema"):
+        load_checkpoint(tmp_path / "m.pt", schema=other)
+
+
+def test_metrics_bins_and_false_alarms():
+    label = np.array([0, 0, 1, 2, 3, 4, 1])
+    deflation = np.array([0, 0, 15, 25, 35, 45, 12.0])
+    predicted = np.array([0, 1, 1, 2, 0, 3, 1])
+    s = scores(label, deflation, predicted, deflation + 1)
+    assert s["false_alarm_rate"] == 0.5
+    assert s["bins"][0]["n"] == 2 and s["bins"][0]["localisation_accuracy"] == 1.0
+    assert s["bins"][2]["detection_rate"] == 0.0
+    assert s["bins"][3]["detection_rate"] == 1.0 and s["bins"][3]["localisation_accuracy"] == 0.0
+    assert s["deflation_mae_pct"] == pytest.approx(1.0)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory, easy_split):
+    """train.py end to end on tiny saved datasets."""
+    from conftest import run_cli
+
+    folder = tmp_path_factory.mktemp("run")
+    train, test = easy_split
+    save(train, folder / "train.npz")
+    save(test, folder / "val.npz")
+    result = run_cli(
+        "train.py",
+        "--train",
+        str(folder / "train.npz"),
+        "--val",
+        str(folder / "val.npz"),
+        "--out-dir",
+        str(folder / "runs"),
+        "--name",
+        "tiny",
+        "--epochs",
+        "20",
+    )
+    assert result.returncode == 0, result.stderr
+    return folder, result
+
+
+def test_train_writes_model_and_baseline_and_prints_a_table(tiny_run):
+    folder, result = tiny_run
+    assert (folder / "runs/tiny/model.pt").is_file()
+    assert (folder / "runs/tiny/baseline.json").is_file()
+    assert "macro-F1" in result.stdout and "baseline" in result.stdout
+    model = load_checkpoint(folder / "runs/tiny/model.pt")
+    assert model.metrics_["model"]["n"] == 60
+
+
+def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
+    folder, _ = tiny_run
+    report = folder / "report"
+    result = cli(
+        "evaluate.py",
+        "--model",
+        str(folder / "runs/tiny/model.pt"),
+        "--data",
+        str(folder / "val.npz"),
+        "--report",
+        str(report),
+        "--json",
+    )
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((report / "metrics.json").read_text())
+    split = metrics["splits"]["test"]
+    for key in (
+        "accuracy",
+        "macro_f1",
+        "confusion_matrix",
+        "false_alarm_rate",
+        "bins",
+        "deflation_mae_pct",
+        "inference_ms_per_drive",
+    ):
+        assert key in split["model"] and key in split["baseline"]
+    for png in (
+        "confusion_matrices.png",
+        "detection_vs_deflation.png",
+        "deflation_pred_vs_true.png",
+    ):
+        assert (report / png).stat().st_size > 10_000
+    assert json.loads(result.stdout)["splits"]["test"]["model"]["n"] == 60
+
+
+def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
+    folder, _ = tiny_run
+    model = str(folder / "runs/tiny/model.pt")
+    assert_one_line_error(cli("evaluate.py", "--model", str(tmp_path / "none.pt")), "no such file")
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    assert_one_line_error(cli("evaluate.py", "--model", str(tmp_path / "junk.pt")), "junk.pt")
+    bad = generate(DatasetConfig(episodes=2, seed=1, duration_s=40.0), workers=1)
+    bad["meta"] = np.array(
+        json.dumps({"feature_schema": {"version": "x", "names": ["a"]}, "config": {}})
+    )
+    save(bad, tmp_path / "foreign.npz")
+    assert_one_line_error(
+        cli("evaluate.py", "--model", model, "--data", str(tmp_path / "foreign.npz")),
+        "feature schema",
+    )
+    assert_one_line_error(cli("train.py", "--train", str(tmp_path / "missing.npz")), "no such file")
+    assert_one_line_error(cli("train.py", "--epochs", "0"), "--epochs")
