@@ -2,18 +2,14 @@
 
 from __future__ import annotations
 
-import os
+import statistics
+import time
+from collections.abc import Callable
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from threadpoolctl import threadpool_limits
 
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# One thread for BLAS/OpenMP, whatever was imported first: the targets are per core.
+threadpool_limits(1)
 
 
 def median_seconds(fn: Callable[[], object], repeats: int) -> float:

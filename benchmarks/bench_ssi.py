@@ -17,36 +17,23 @@ dependency; to run the comparison, install it into a separate environment::
 
 from __future__ import annotations
 
-import os
+import argparse
+import logging
+from collections.abc import Callable
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import numpy as np
+from _common import median_seconds
 
-os.environ.setdefault("TQDM_DISABLE", "1")
-
-import argparse  # noqa: E402
-import logging  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from features.identify import identify  # noqa: E402
-from features.preprocess import BODY  # noqa: E402
-from generator import modal_analysis, presets, simulate_drive  # noqa: E402
+from features.identify import identify
+from features.preprocess import BODY
+from generator import modal_analysis, presets, simulate_drive
 
 BODY_LABELS = ("bounce", "pitch", "roll")
 
 
 def median_ms(fn: Callable[[], object], repeats: int) -> float:
     """Median wall time of ``fn()`` over ``repeats`` runs after one warm-up (ms)."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    return 1e3 * median_seconds(fn, repeats)
 
 
 def body_errors(f_hz: np.ndarray, zeta: np.ndarray) -> str:

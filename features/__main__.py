@@ -58,8 +58,8 @@ def _study_parser(sub) -> None:
     study.add_argument("--seed", type=int, default=d.seed, help="master seed of the roads")
     study.add_argument(
         "--sensitivity-durations",
-        default="30,60",
-        help="shorter record lengths (s) also analysed, for the sensitivity table",
+        help="shorter record lengths (s) also analysed, for the sensitivity table "
+        "(default: 30 and 60 s, those shorter than --duration-s)",
     )
     study.add_argument(
         "--stabilization-deflations",
@@ -123,7 +123,13 @@ def _numbers(text: str, option: str) -> tuple[float, ...]:
 def _study(args) -> int:
     from tqdm import tqdm
 
-    from features.study import StudyConfig, StudyError, format_summary, run_study
+    from features.study import (
+        DEFAULT_SENSITIVITY_DURATIONS_S,
+        StudyConfig,
+        StudyError,
+        format_summary,
+        run_study,
+    )
 
     try:
         config = StudyConfig(
@@ -134,7 +140,11 @@ def _study(args) -> int:
             speed_kmh=args.speed_kmh,
             road_class=args.road,
             duration_s=args.duration_s,
-            sensitivity_durations_s=_numbers(args.sensitivity_durations, "--sensitivity-durations"),
+            sensitivity_durations_s=(
+                tuple(t for t in DEFAULT_SENSITIVITY_DURATIONS_S if t < args.duration_s)
+                if args.sensitivity_durations is None
+                else _numbers(args.sensitivity_durations, "--sensitivity-durations")
+            ),
             fs_hz=args.fs,
             noise=args.noise,
             method=args.method,

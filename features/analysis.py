@@ -124,7 +124,7 @@ def analyse(
     -------
     Analysis
     """
-    ident = identify(acc, fs_hz, method=method, bands=bands)
+    ident = identify(acc, fs_hz, method=method, bands=bands, geometry=geometry)
     detrended = remove_trend(np.asarray(acc, dtype=float))
     total = float(np.sum(np.var(detrended, axis=0)))
     found = [(band, mode) for band in ident.bands for mode in band.modes]

@@ -15,8 +15,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.errors import IdentificationError
-from features.preprocess import DEFAULT_BANDS, Band, Criteria, band_signal, remove_trend
-from features.ssi import METHODS, MIN_COLUMNS_PER_ROW, SsiResult, run_ssi
+from features.preprocess import (
+    DEFAULT_BANDS,
+    Band,
+    BodyGeometry,
+    Criteria,
+    band_signal,
+    remove_trend,
+)
+from features.ssi import METHODS, MIN_COLUMNS_PER_ROW, SsiResult, map_outputs, run_ssi
 from features.stabilization import Mode, Stabilization, stabilize
 
 
@@ -104,7 +111,12 @@ def min_duration_s(band: Band, n_channels: int) -> float:
 
 
 def _identify_band(
-    acc: np.ndarray, fs_hz: float, method: str, band: Band, criteria: Criteria | None
+    acc: np.ndarray,
+    fs_hz: float,
+    method: str,
+    band: Band,
+    criteria: Criteria | None,
+    geometry: BodyGeometry,
 ) -> BandIdentification:
     duration = acc.shape[0] / fs_hz
     needed = min_duration_s(band, acc.shape[1])
@@ -115,15 +127,20 @@ def _identify_band(
             "use a longer record or a band with shorter block rows"
         )
     y = band_signal(acc, fs_hz, band)
+    wheel_space = band.wheel_space and y.shape[1] == 4
     ssi: SsiResult = run_ssi(
-        y,
+        y @ geometry.to_wheel_space().T if wheel_space else y,
         band.fs_hz,
         method,
         band.block_rows(),
         band.orders,
         band.lag_offset() if method == "cov" else 0,
     )
-    return BandIdentification(band, band.fs_hz, y, ssi, stabilize(ssi, band, criteria))
+    if wheel_space:
+        ssi = map_outputs(ssi, geometry.from_wheel_space())
+    return BandIdentification(
+        band, band.fs_hz, y, ssi, stabilize(ssi, band, criteria, geometry=geometry)
+    )
 
 
 def identify(
@@ -132,6 +149,7 @@ def identify(
     method: str = "cov",
     bands: Sequence[Band] = DEFAULT_BANDS,
     criteria: Criteria | None = None,
+    geometry: BodyGeometry | None = None,
 ) -> Identification:
     """Identify the physical modes of an acceleration record, band by band.
 
@@ -149,6 +167,9 @@ def identify(
     criteria : Criteria, optional
         Stabilization and selection tolerances for every band; if omitted, each
         band's own ``band.criteria``.
+    geometry : BodyGeometry, optional
+        Vehicle geometry for bands identified in wheel space and grouped by wheel
+        (the paper's car by default).
 
     Returns
     -------
@@ -164,6 +185,7 @@ def identify(
         for a band.
     """
     acc = remove_trend(_validated(acc, fs_hz, method))
-    results = tuple(_identify_band(acc, fs_hz, method, band, criteria) for band in bands)
+    geometry = geometry or BodyGeometry()
+    results = tuple(_identify_band(acc, fs_hz, method, band, criteria, geometry) for band in bands)
     modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))
     return Identification(method, float(fs_hz), modes, results)

@@ -30,7 +30,18 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from features.stabilization import mac
+from features.preprocess import BodyGeometry
+from features.stabilization import wheel_scores
+
+__all__ = [
+    "BODY_LABELS",
+    "LABELS",
+    "WHEEL_LABELS",
+    "BodyGeometry",
+    "Labelling",
+    "body_shares",
+    "label_modes",
+]
 
 BODY_LABELS = ("bounce", "pitch", "roll")
 WHEEL_LABELS = ("wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
@@ -41,50 +52,6 @@ BODY_PATTERNS = 0.5 * np.array(
 """Orthonormal corner patterns: heave, pitch, roll, warp (rows; fl, fr, rl, rr)."""
 MIN_BODY_SHARE = 0.4
 MIN_WHEEL_MAC = 0.3
-
-
-@dataclass(frozen=True)
-class BodyGeometry:
-    """Rigid-body inertia and corner geometry that set the wheel-hop templates.
-
-    Defaults are the paper's car (the ``paper`` preset of :mod:`generator`): the
-    templates depend on ratios only and change little across passenger cars.
-
-    Parameters
-    ----------
-    sprung_mass_kg : float
-        Body mass (kg).
-    pitch_inertia_kgm2, roll_inertia_kgm2 : float
-        Body moments of inertia (kg m^2).
-    cg_to_front_m, cg_to_rear_m : float
-        Distances from the centre of gravity to the axles (m).
-    half_track_front_m, half_track_rear_m : float
-        Half track widths (m).
-    """
-
-    sprung_mass_kg: float = 1598.0
-    pitch_inertia_kgm2: float = 2200.0
-    roll_inertia_kgm2: float = 360.0
-    cg_to_front_m: float = 1.4
-    cg_to_rear_m: float = 1.4
-    half_track_front_m: float = 0.7
-    half_track_rear_m: float = 0.7
-
-    def wheel_templates(self) -> np.ndarray:
-        """Corner shapes of the four wheel-hop modes, rows wheel fl ... rr, max entry 1."""
-        a = (-self.cg_to_front_m, -self.cg_to_front_m, self.cg_to_rear_m, self.cg_to_rear_m)
-        b = (
-            self.half_track_front_m,
-            -self.half_track_front_m,
-            self.half_track_rear_m,
-            -self.half_track_rear_m,
-        )
-        g = np.column_stack([np.ones(4), a, b])
-        inv_m = np.diag(
-            [1 / self.sprung_mass_kg, 1 / self.pitch_inertia_kgm2, 1 / self.roll_inertia_kgm2]
-        )
-        mobility = g @ inv_m @ g.T
-        return mobility / np.max(np.abs(mobility), axis=1, keepdims=True)
 
 
 @dataclass(frozen=True)
@@ -161,7 +128,7 @@ def label_modes(
     wheel = [k for k, band in enumerate(bands) if band == "wheel"]
     merged: set[str] = set()
     if wheel:
-        score = mac(np.array([shapes[k] for k in wheel]), geometry.wheel_templates())
+        score = wheel_scores(np.array([shapes[k] for k in wheel]), geometry)
         for r, c, s in _pair(np.atleast_2d(score), MIN_WHEEL_MAC):
             mode_of[WHEEL_LABELS[c]], purity[WHEEL_LABELS[c]] = wheel[r], s
         for c, label in enumerate(WHEEL_LABELS):

@@ -34,6 +34,27 @@ their frequencies and damping ratios without bias from the filter;
 ``tests/test_ssi.py`` checks this on an analytic chain (damping ratios with and
 without the band filter agree).
 
+Wheel space (wheel band)
+------------------------
+Far above the body modes the body is mass-controlled: the four corner
+accelerations are those of a rigid body, ``y = G q`` (``G`` the 4 x 3 corner
+geometry, ``q`` heave, pitch and roll accelerations), so they span only three
+dimensions (the warp pattern ``(1, -1, -1, 1)`` carries sensor noise only) and a
+hopping wheel ``i`` shows as column ``i`` of the corner mobility ``G M_b^-1
+G^T``. These four wheel templates are strongly non-orthogonal in corner
+coordinates (MAC up to 0.55; roll, with the smallest inertia, dominates every
+one), and ``G M_b^-1 G^T`` has rank 3, so no exact modal filter ``T^-1 y``
+exists. The wheel band is therefore identified in *wheel space*: ``W y = S M_b
+G^+ y``, the generalised suspension forces (total force, pitch and roll
+moments) with each lever-arm coordinate scaled by its RMS arm (``S``). There
+the templates become the cube vertices ``(1, +-1, +-1)`` (pairwise MAC 1/9):
+every wheel weighs equally in the SVD of SSI-cov instead of the roll pattern
+dominating, the noise-only warp channel is dropped, and poles can be grouped
+by the wheel that dominates their shape (:mod:`features.stabilization`). The
+identified models are mapped back to the corners (``C -> W^+ C``) so that
+shapes and energies stay corner quantities. The linear output map leaves the
+poles of the system unchanged.
+
 Block rows and the wheelbase delay
 ----------------------------------
 The rear wheels see the front wheels' road ``tau = wheelbase / speed`` later
@@ -60,6 +81,77 @@ ANTI_ALIAS_ATTENUATION_DB = 60.0
 
 HIGHPASS_ORDER = 4
 """Order of the Butterworth high-pass (-): 24 dB/octave, poles at zeta 0.38 and 0.92."""
+
+
+@dataclass(frozen=True)
+class BodyGeometry:
+    """Rigid-body inertia and corner geometry: wheel-hop templates and wheel space.
+
+    Defaults are the paper's car (the ``paper`` preset of :mod:`generator`,
+    ``shared/reference/facts.md``); the templates depend on ratios only and change
+    little across passenger cars. Re-exported by :mod:`features.labels`.
+
+    Parameters
+    ----------
+    sprung_mass_kg : float
+        Body mass (kg).
+    pitch_inertia_kgm2, roll_inertia_kgm2 : float
+        Body moments of inertia (kg m^2).
+    cg_to_front_m, cg_to_rear_m : float
+        Distances from the centre of gravity to the axles (m).
+    half_track_front_m, half_track_rear_m : float
+        Half track widths (m).
+    """
+
+    sprung_mass_kg: float = 1598.0
+    pitch_inertia_kgm2: float = 2200.0
+    roll_inertia_kgm2: float = 360.0
+    cg_to_front_m: float = 1.4
+    cg_to_rear_m: float = 1.4
+    half_track_front_m: float = 0.7
+    half_track_rear_m: float = 0.7
+
+    def corner_matrix(self) -> np.ndarray:
+        """``G`` (4 x 3, m/m and m/rad): corner heights from heave, pitch and roll."""
+        a = (-self.cg_to_front_m, -self.cg_to_front_m, self.cg_to_rear_m, self.cg_to_rear_m)
+        b = (
+            self.half_track_front_m,
+            -self.half_track_front_m,
+            self.half_track_rear_m,
+            -self.half_track_rear_m,
+        )
+        return np.column_stack([np.ones(4), a, b])
+
+    def _inertia(self) -> np.ndarray:
+        return np.array([self.sprung_mass_kg, self.pitch_inertia_kgm2, self.roll_inertia_kgm2])
+
+    def _arm_scale(self) -> np.ndarray:
+        g = self.corner_matrix()
+        return 1.0 / np.sqrt(np.mean(g**2, axis=0))
+
+    def wheel_templates(self) -> np.ndarray:
+        """Corner shapes of the four wheel-hop modes, rows wheel fl ... rr, max entry 1."""
+        g = self.corner_matrix()
+        mobility = g @ np.diag(1.0 / self._inertia()) @ g.T
+        return mobility / np.max(np.abs(mobility), axis=1, keepdims=True)
+
+    def to_wheel_space(self) -> np.ndarray:
+        """``W`` (3 x 4): corner accelerations to normalised generalised suspension forces.
+
+        ``W y = S M_b G^+ y`` with ``M_b = diag(m_s, I_pitch, I_roll)`` and ``S`` the
+        inverse RMS lever arms, so that the four wheel templates become the rows of
+        :meth:`wheel_vertices` (``(1, +-1, +-1)`` for a symmetric car, pairwise MAC
+        1/9) instead of corner shapes with MACs up to 0.55.
+        """
+        return (self._arm_scale() * self._inertia())[:, None] * np.linalg.pinv(self.corner_matrix())
+
+    def from_wheel_space(self) -> np.ndarray:
+        """``P`` (4 x 3): the corner accelerations of wheel-space coordinates, ``W P = I``."""
+        return self.corner_matrix() / (self._arm_scale() * self._inertia())[None, :]
+
+    def wheel_vertices(self) -> np.ndarray:
+        """The wheel templates in wheel space (4 x 3, rows fl ... rr): ``S G[i]``."""
+        return self.corner_matrix() * self._arm_scale()[None, :]
 
 
 @dataclass(frozen=True)
@@ -153,11 +245,15 @@ class Band:
         this many, the best supported first.
     criteria : Criteria
         Stabilization and selection tolerances of the band.
-    grouping : {"cluster", "rigid_body"}
+    grouping : {"cluster", "rigid_body", "wheel"}
         How stable poles are grouped into modes: hierarchical clustering on
         frequency and MAC, or (four corner channels only) by the rigid-body
         pattern - heave, pitch or roll - that dominates each pole's shape (see
         :func:`features.stabilization.stabilize`).
+    wheel_space : bool
+        Identify in wheel space (:meth:`BodyGeometry.to_wheel_space`, four corner
+        channels only): SSI sees the three normalised generalised forces, and the
+        models are mapped back to the corners.
     """
 
     name: str
@@ -172,6 +268,7 @@ class Band:
     n_modes: int
     criteria: Criteria = Criteria()
     grouping: str = "cluster"
+    wheel_space: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
@@ -230,6 +327,9 @@ WHEEL = Band(
     lag_offset_s=0.0,
     orders=tuple(range(8, 61, 4)),
     n_modes=4,
+    criteria=Criteria(min_support=0.2),
+    grouping="wheel",
+    wheel_space=True,
 )
 """Wheel-hop modes of a passenger car, 6-20 Hz.
 
@@ -240,6 +340,14 @@ wheel-hop correlations (zeta about 0.25 at 11 Hz) are gone after about 0.15 s,
 and the lags stay below the 0.25 s wheelbase delay at 40 km/h. Orders 8-60 in
 steps of 4: two near-degenerate pairs need 8 states; the delayed rear input
 needs many more (with exact correlations the pairs converge from about order 30).
+
+Identified in wheel space (``wheel_space=True``, :meth:`BodyGeometry.to_wheel_space`)
+and grouped by wheel (``grouping="wheel"``): see the module docstring. A wheel's
+mode needs poles from 20 % of the orders (``min_support=0.2``): a deflated
+wheel's mode, split from its partner, is supported by fewer orders than the
+healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation, 0.3 found the
+deflated wheel in 83 % of the drives, 0.2 in 96-100 %;
+``benchmarks/wheel_detection.py``).
 """
 
 DEFAULT_BANDS: tuple[Band, ...] = (BODY, WHEEL)

@@ -406,3 +406,34 @@ def run_ssi(
             raise IdentificationError("lag_offset is defined for SSI-cov only; use 0 with 'data'")
         return ssi_data(y, fs_hz, block_rows, orders)
     raise IdentificationError(f"unknown SSI method {method!r}: use one of {METHODS}")
+
+
+def map_outputs(result: SsiResult, p: np.ndarray) -> SsiResult:
+    """The same models seen through other outputs ``y' = P y``.
+
+    ``C' = P C``, ``G' = G P^T`` and ``R_0' = P R_0 P^T``: the poles are unchanged,
+    the correlations become ``P R_k P^T`` and the mode shapes ``P C psi``. Used to
+    identify in a reduced coordinate space (e.g. wheel space) and report shapes
+    and energies at the physical channels.
+
+    Parameters
+    ----------
+    result : SsiResult
+        Models identified on outputs ``y`` (``l`` channels).
+    p : ndarray, shape (l', l)
+        Output map.
+
+    Returns
+    -------
+    SsiResult
+    """
+    models = tuple(_model(m.order, m.A, p @ m.C, m.G @ p.T, result.fs_hz) for m in result.models)
+    return SsiResult(
+        result.method,
+        result.fs_hz,
+        result.block_rows,
+        result.lag_offset,
+        result.singular_values,
+        p @ result.r0 @ p.T,
+        models,
+    )

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from features.preprocess import Band, Criteria
+from features.preprocess import Band, BodyGeometry, Criteria
 from features.ssi import SsiResult
 
 
@@ -253,32 +253,33 @@ def rigid_body_shares(shapes: np.ndarray) -> np.ndarray:
     return proj / np.maximum(proj.sum(axis=1, keepdims=True), np.finfo(float).tiny)
 
 
-def _rigid_body_groups(
-    candidates: np.ndarray, order: np.ndarray, f_hz: np.ndarray, shapes: np.ndarray, min_orders: int
+def _pattern_groups(
+    candidates: np.ndarray,
+    dominant: np.ndarray,
+    n_patterns: int,
+    window: float,
+    order: np.ndarray,
+    f_hz: np.ndarray,
+    min_orders: int,
 ) -> list[np.ndarray]:
-    """Group poles by the rigid-body pattern that dominates their shape.
+    """Group poles by the pattern that dominates their shape, then by frequency density.
 
-    A heavily damped body mode's pole wanders by several percent from one model
-    order to the next, more than frequency clustering tolerates, but its shape
-    keeps its pattern: heave (all corners in phase), pitch (front against rear)
-    or roll (left against right). Among each pattern's poles, the frequency
-    window of :data:`RIGID_BODY_WINDOW` that holds poles from the most model
-    orders (a one-dimensional density mode; spurious poles scatter, physical
-    ones pile up) is found, re-centred on its median, and its poles, one per
-    order (the one nearest the centre), form that pattern's mode if they come
-    from at least ``min_orders`` orders. Poles dominated by warp, which a rigid
-    body cannot do, are dropped.
+    Among each pattern's poles (``dominant == pattern``), the frequency window of
+    relative half-width ``window`` that holds poles from the most model orders (a
+    one-dimensional density mode; spurious poles scatter, physical ones pile up)
+    is found, re-centred on its median, and its poles, one per order (the one
+    nearest the centre), form that pattern's mode if they come from at least
+    ``min_orders`` orders.
     """
-    dominant = np.argmax(rigid_body_shares(shapes[candidates]), axis=1)
     groups = []
-    for pattern in range(3):
+    for pattern in range(n_patterns):
         members = candidates[dominant == pattern]
         if members.size == 0:
             continue
-        near = np.abs(f_hz[members][:, None] / f_hz[members][None, :] - 1) <= RIGID_BODY_WINDOW
+        near = np.abs(f_hz[members][:, None] / f_hz[members][None, :] - 1) <= window
         support = [np.unique(order[members[near[:, k]]]).size for k in range(members.size)]
         centre = float(np.median(f_hz[members[near[:, int(np.argmax(support))]]]))
-        members = members[np.abs(f_hz[members] / centre - 1) <= RIGID_BODY_WINDOW]
+        members = members[np.abs(f_hz[members] / centre - 1) <= window]
         if members.size:
             centre = float(np.median(f_hz[members]))
         best: dict[int, int] = {}
@@ -291,7 +292,79 @@ def _rigid_body_groups(
     return groups
 
 
-def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> Stabilization:
+def _rigid_body_groups(
+    candidates: np.ndarray, order: np.ndarray, f_hz: np.ndarray, shapes: np.ndarray, min_orders: int
+) -> list[np.ndarray]:
+    """Group poles by the rigid-body pattern that dominates their shape.
+
+    A heavily damped body mode's pole wanders by several percent from one model
+    order to the next, more than frequency clustering tolerates, but its shape
+    keeps its pattern: heave (all corners in phase), pitch (front against rear)
+    or roll (left against right). Each pattern's mode is the density mode of
+    :func:`_pattern_groups` within :data:`RIGID_BODY_WINDOW`. Poles dominated by
+    warp, which a rigid body cannot do, are dropped.
+    """
+    dominant = np.argmax(rigid_body_shares(shapes[candidates]), axis=1)
+    return _pattern_groups(candidates, dominant, 3, RIGID_BODY_WINDOW, order, f_hz, min_orders)
+
+
+WHEEL_WINDOW = 0.04
+"""Poles of a wheel group lie within this relative distance of its median frequency.
+
+Half the 8 % by which a 20 % deflation lowers a wheel's hop frequency, so that
+a deflated wheel's poles and its healthy neighbours' are not pooled.
+"""
+
+
+def wheel_scores(shapes: np.ndarray, geometry: BodyGeometry | None = None) -> np.ndarray:
+    """MAC of corner shapes with the four wheel templates, computed in wheel space (-).
+
+    Parameters
+    ----------
+    shapes : ndarray, shape (k, 4) or (4,)
+        Corner shapes (fl, fr, rl, rr).
+    geometry : BodyGeometry, optional
+        Vehicle geometry (the paper's car by default).
+
+    Returns
+    -------
+    ndarray, shape (k, 4)
+        Columns wheel fl ... rr. For a symmetric car two different templates
+        score 1/9 against each other (in corner coordinates up to 0.55).
+    """
+    geometry = geometry or BodyGeometry()
+    ws = np.atleast_2d(shapes) @ geometry.to_wheel_space().T
+    return np.atleast_2d(mac(ws, geometry.wheel_vertices()))
+
+
+def _wheel_groups(
+    candidates: np.ndarray,
+    order: np.ndarray,
+    f_hz: np.ndarray,
+    shapes: np.ndarray,
+    min_orders: int,
+    geometry: BodyGeometry,
+) -> list[np.ndarray]:
+    """Group poles by the wheel whose template dominates their shape (in wheel space).
+
+    The four wheel-hop modes overlap in frequency (half-power bandwidth
+    ``2 zeta f`` of about 5 Hz, against 0.7-1.5 Hz between them), so they are
+    told apart by shape: each pole goes to the wheel of its best
+    :func:`wheel_scores`, and each wheel's mode is the density mode of
+    :func:`_pattern_groups` within :data:`WHEEL_WINDOW`.
+    """
+    if candidates.size == 0:
+        return []
+    dominant = np.argmax(wheel_scores(shapes[candidates], geometry), axis=1)
+    return _pattern_groups(candidates, dominant, 4, WHEEL_WINDOW, order, f_hz, min_orders)
+
+
+def stabilize(
+    ssi: SsiResult,
+    band: Band,
+    criteria: Criteria | None = None,
+    geometry: BodyGeometry | None = None,
+) -> Stabilization:
     """Build the stabilization diagram of one band and select its physical modes.
 
     Parameters
@@ -303,6 +376,8 @@ def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> S
         tolerances (``band.criteria``).
     criteria : Criteria, optional
         Tolerances overriding ``band.criteria``.
+    geometry : BodyGeometry, optional
+        Vehicle geometry for ``grouping="wheel"`` (the paper's car by default).
 
     Returns
     -------
@@ -319,6 +394,10 @@ def stabilize(ssi: SsiResult, band: Band, criteria: Criteria | None = None) -> S
     min_orders = max(2, int(np.ceil(criteria.min_support * len(ssi.models))))
     if band.grouping == "rigid_body" and shapes.shape[1] == 4:
         groups = _rigid_body_groups(np.flatnonzero(physical), order, f_hz, shapes, min_orders)
+    elif band.grouping == "wheel" and shapes.shape[1] == 4:
+        groups = _wheel_groups(
+            np.flatnonzero(physical), order, f_hz, shapes, min_orders, geometry or BodyGeometry()
+        )
     else:
         candidates = np.flatnonzero(stable)
         labels = _clusters(f_hz[candidates], shapes[candidates], criteria)

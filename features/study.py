@@ -10,22 +10,23 @@ and compares the statistics of the estimates with the model's exact modes:
 * modal energy ``energy_pct``: the mode's share of the measured vibration
   energy (sum over the four corners of the acceleration variance, %), also split
   by corner (``energy_by_corner``);
-* shape magnitude ``rms_mps2``: the RMS modal response, the square root of the
-  mode's part of the summed corner variances (m/s^2). The shapes themselves are
-  normalised (largest component 1), so this is the quantity that can grow as
-  the paper's Figure 4 says "the mode shapes show a gradual increase in their
-  response magnitude": ``sqrt(energy_pct / 100 * sum_c var(a_c))``.
+* shape magnitude, in two readings, because the shapes themselves are
+  normalised (largest component 1) and the paper's Figure 4 says "the mode
+  shapes show a gradual increase in their response magnitude": ``rms_mps2``,
+  the RMS modal response ``sqrt(energy_pct / 100 * sum_c var(a_c))`` (m/s^2), the
+  mode's absolute response on the road; and ``corner_share``, the deflated
+  corner's share of the shape ``|phi_w| / ||phi||`` (-), independent of scaling.
 
 The model's modal energy is exact: the corner accelerations are split into the
 responses of the modes (the partial fractions of the transfer function from
-the four road heights, a near-degenerate wheel-hop pair in its wheel-localised
-basis as :func:`generator.modal_analysis` reports it), and mode ``j``'s energy
-is its covariance with the whole response, ``sum_c E[y_jc y_c]`` =
+the four road heights, each axle's wheel-hop pair in the basis localised on its
+two wheels, see :func:`_pole_groups`), and mode ``j``'s energy is its
+covariance with the whole response, ``sum_c E[y_jc y_c]`` =
 ``integral Re(H_j S_u H^H)_cc df`` over the one-sided road cross-spectrum
 ``S_u`` of :meth:`generator.RoadSpec.input_psd`. The modes' energies and the
 direct feedthrough sum to the total variance; sensor noise adds ``noise^2`` of
 it. This is the model-side counterpart of the SSI-cov correlation synthesis of
-:mod:`features.energy` (identical for a white-noise input).
+:mod:`features.energy`, which estimates the same split from the identified model.
 
 The sensitivity of every feature is its change per 10 % deflation (straight
 line fitted to the model's values over the study's deflations) against the
@@ -33,8 +34,26 @@ single-drive SSI scatter (standard deviation pooled over the deflations) when
 only the first 30, 60 or 120 s of each drive are analysed.
 
 Everything is reproducible from ``StudyConfig.seed``: drive ``k`` of every
-deflation uses road and noise seed :func:`drive_seed` ``(seed, k)``, whatever
-the number of workers.
+deflation uses road and noise seed :func:`drive_seed` ``(seed, k)`` (the same
+roads at every deflation), whatever the number of workers. Drives, the
+stabilization cases and the figures run in a process pool with one BLAS thread
+per worker.
+
+Outputs of :func:`write_report` (``python -m features study --report DIR``):
+
+``study.json``
+    ``config``, ``definitions``, ``vehicle``; ``table2`` (the paper's Table 2
+    against the model) and ``ssi_baseline`` (the paper's SSI modes against the
+    model and our SSI at the least deflation); ``deflations``: per deflation its
+    ``pressure_bar``, ``model`` (per label ``f_hz``, ``f_undamped_hz``, ``zeta``,
+    ``shape``, ``energy_pct``, ``energy_by_corner``, ``rms_mps2``,
+    ``corner_share``) and ``ssi[T]`` per analysed duration ``T`` (per label
+    ``detection_rate``, ``merged_rate`` and statistics, see :func:`mode_statistics`);
+    ``sensitivity`` (:func:`sensitivity`). Strict JSON: missing values are null.
+``summary.md``
+    The same as Markdown tables (:func:`format_summary`).
+figures
+    :data:`FIGURES`: analogues of the paper's Figures 4-7 and a sensitivity chart.
 """
 
 from __future__ import annotations
@@ -57,7 +76,7 @@ from features.energy import mode_variance
 from features.errors import FeaturesError
 from features.identify import min_duration_s
 from features.io import atomic_path, atomic_write_bytes
-from features.labels import BODY_LABELS, LABELS, WHEEL_LABELS
+from features.labels import BODY_LABELS, LABELS, WHEEL_LABELS, BodyGeometry
 from features.preprocess import DEFAULT_BANDS
 from features.recording import CHANNELS
 from features.ssi import METHODS
@@ -65,8 +84,8 @@ from generator import RoadSpec, modes_by_label, presets, simulate_drive, state_s
 from generator.params import CORNERS, ParameterError, VehicleParams
 
 SCHEMA_VERSION = "tyre-ssi-study/1"
-QUANTITIES = ("f_hz", "zeta", "energy_pct", "rms_mps2", "mac")
-"""Per-mode quantities with statistics in ``study.json``; ``mac`` is with the model's shape."""
+SCALARS = ("f_hz", "zeta", "energy_pct", "rms_mps2", "corner_share")
+"""Per-mode scalar quantities with statistics and sensitivities in ``study.json``."""
 
 PAPER_TABLE2: dict[str, tuple[float, float]] = {
     "bounce": (1.0793, 0.212),
@@ -87,6 +106,8 @@ PAPER_SSI_BASELINE: dict[str, tuple[float, float]] = {
 """SSI-identified baseline modes of the paper's simulation (text under Figure 3): Hz, -."""
 
 DEFAULT_SENSITIVITY_DURATIONS_S = (30.0, 60.0)
+FAILED = "failed"
+"""Key of a drive record whose identification raised (holds the message)."""
 ROBUST_SCALE = 1.4826
 """MAD-to-standard-deviation factor of a normal distribution (-)."""
 
@@ -175,7 +196,11 @@ class StudyConfig:
         _check(math.isfinite(self.speed_kmh) and self.speed_kmh > 0, "speed must be positive")
         _check(math.isfinite(self.noise) and self.noise >= 0, "noise must be >= 0")
         _check(self.method in METHODS, f"method must be one of {', '.join(METHODS)}")
-        _check(math.isfinite(self.fs_hz) and self.fs_hz > 0, "fs must be positive")
+        fs_min = 2 * max(band.lowpass_hz for band in DEFAULT_BANDS)
+        _check(
+            math.isfinite(self.fs_hz) and self.fs_hz > fs_min,
+            f"fs must exceed {fs_min:g} Hz (twice the SSI bands' highest frequency)",
+        )
         shortest = max(min_duration_s(band, len(CHANNELS)) for band in DEFAULT_BANDS)
         _check(
             math.isfinite(self.duration_s) and self.duration_s >= shortest,
@@ -205,6 +230,19 @@ class StudyConfig:
     def vehicle(self, deflation_pct: float) -> VehicleParams:
         """The vehicle with the studied tyre deflated by ``deflation_pct`` %."""
         return presets.preset(self.preset).with_deflation({self.wheel: deflation_pct})
+
+    def geometry(self) -> BodyGeometry:
+        """The car's body inertia and corner geometry, as the SSI's mode labelling uses it."""
+        v = self.vehicle(0.0)
+        return BodyGeometry(
+            sprung_mass_kg=v.sprung_mass_kg,
+            pitch_inertia_kgm2=v.pitch_inertia_kgm2,
+            roll_inertia_kgm2=v.roll_inertia_kgm2,
+            cg_to_front_m=v.cg_to_front_m,
+            cg_to_rear_m=v.cg_to_rear_m,
+            half_track_front_m=v.half_track_front_m,
+            half_track_rear_m=v.half_track_rear_m,
+        )
 
     def pressure_bar(self, deflation_pct: float) -> float:
         """Inflation pressure of the studied tyre at ``deflation_pct`` % loss (bar)."""
@@ -272,25 +310,27 @@ def _corner_dict(values: Iterable[float]) -> dict[str, float]:
 
 
 def _pole_groups(params: VehicleParams, lam: np.ndarray, vec: np.ndarray) -> dict[str, tuple]:
-    """Per label: indices of its upper pole(s) in ``lam`` and the basis change within them.
+    """Per label: its group of upper poles in ``lam``, the basis change within it, its column.
 
-    A wheel-hop mode whose wheel holds less than 80 % of its axle's wheel energy
-    belongs to a near-degenerate pair; the pair is then expressed in the basis
-    localised on the two wheels (as :func:`generator.modal_analysis` does), and
-    each label gets one column of that basis.
+    A body mode is its own group. The two wheel-hop modes of an axle form one
+    group expressed in the basis localised on the axle's two wheels (each basis
+    vector moves one wheel only), and each wheel label gets its column. For a
+    symmetric axle, whose two modes are near-degenerate, this is the split that
+    :func:`generator.modal_analysis` reports; when one tyre is deflated the
+    natural modes localise by themselves and the basis tends to them. The split
+    is exact for the pair's sum and continuous in the deflation (the natural
+    modes' individual energies are not: with heavily overlapping poles their
+    cross terms are large).
     """
-    modes = modes_by_label(params)
-    masses = np.array([*params.unsprung_mass_kg])
-    pole_of = {lab: int(np.argmin(np.abs(lam - m.eigenvalue))) for lab, m in modes.items()}
+    pole_of = {
+        lab: int(np.argmin(np.abs(lam - m.eigenvalue))) for lab, m in modes_by_label(params).items()
+    }
     groups: dict[str, tuple] = {lab: ((p,), np.eye(1), 0) for lab, p in pole_of.items()}
     for left, right in (("wheel_fl", "wheel_fr"), ("wheel_rl", "wheel_rr")):
-        wheels = [CORNERS.index(left[-2:]), CORNERS.index(right[-2:])]
+        rows = 3 + np.array([CORNERS.index(left[-2:]), CORNERS.index(right[-2:])])
         poles = (pole_of[left], pole_of[right])
-        energy = masses[wheels, None] * np.abs(vec[3 + np.array(wheels)][:, poles]) ** 2
-        own = np.diag(energy) / energy.sum(axis=0)
-        if own.min() < 0.8:
-            basis = np.linalg.inv(vec[3 + np.array(wheels)][:, poles])
-            groups[left], groups[right] = (poles, basis, 0), (poles, basis, 1)
+        basis = np.linalg.inv(vec[rows][:, poles])
+        groups[left], groups[right] = (poles, basis, 0), (poles, basis, 1)
     return groups
 
 
@@ -427,15 +467,23 @@ def run_drive(config: StudyConfig, task: tuple[float, int]) -> dict[float, dict]
     Returns
     -------
     dict of float to dict
-        :func:`analysis_record` per analysed duration (s).
+        :func:`analysis_record` per analysed duration (s); ``{FAILED: message}``
+        if the identification raised (the drive then counts as finding no mode).
     """
     deflation_pct, k = task
     acc = _simulate(config, deflation_pct, k)
-    out = {}
+    out: dict[float, dict] = {}
     for t in config.durations_s:
         n = round(t * config.fs_hz)
-        out[t] = analysis_record(analyse(acc[:n], config.fs_hz, method=config.method))
+        try:
+            out[t] = analysis_record(_analyse(config, acc[:n]))
+        except (FeaturesError, np.linalg.LinAlgError) as exc:
+            out[t] = {FAILED: f"{type(exc).__name__}: {exc}".splitlines()[0]}
     return out
+
+
+def _analyse(config: StudyConfig, acc: np.ndarray) -> Analysis:
+    return analyse(acc, config.fs_hz, method=config.method, geometry=config.geometry())
 
 
 def _pin_blas_threads() -> None:
@@ -445,27 +493,45 @@ def _pin_blas_threads() -> None:
     threadpool_limits(1)
 
 
-def _run_drives(config: StudyConfig, progress: Callable[[int], object] | None) -> list[dict]:
-    tasks = [(d, k) for d in config.deflations_pct for k in range(config.seeds)]
-    work = partial(run_drive, config)
-    workers = min(config.workers, len(tasks))
-    results = []
-    if workers <= 1:
+class _InProcess:
+    """The part of :class:`concurrent.futures.Executor` used here, run in this process."""
+
+    def __enter__(self) -> _InProcess:
         from threadpoolctl import threadpool_limits
 
-        with threadpool_limits(1):
-            for task in tasks:
-                results.append(work(task))
-                if progress:
-                    progress(1)
-        return results
-    chunk = max(1, len(tasks) // (8 * workers))
-    with ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads) as pool:
-        for result in pool.map(work, tasks, chunksize=chunk):
-            results.append(result)
-            if progress:
-                progress(1)
+        self._limits = threadpool_limits(1)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._limits.unregister()
+
+    def map(self, fn: Callable, items: Iterable, chunksize: int = 1) -> Iterable:
+        return map(fn, items)
+
+
+def _pool(workers: int) -> Any:
+    """A process pool of ``workers`` (BLAS pinned to one thread each), or this process."""
+    if workers <= 1:
+        return _InProcess()
+    return ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads)
+
+
+def _run_drives(
+    config: StudyConfig, pool: Any, progress: Callable[[int], object] | None
+) -> list[dict]:
+    tasks = [(d, k) for d in config.deflations_pct for k in range(config.seeds)]
+    chunk = max(1, len(tasks) // (8 * config.workers))
+    results = []
+    for result in pool.map(partial(run_drive, config), tasks, chunksize=chunk):
+        results.append(result)
+        if progress:
+            progress(1)
     return results
+
+
+def _stabilization_case(config: StudyConfig, deflation_pct: float) -> Analysis:
+    """The full analysis of drive 0 at ``deflation_pct`` (for the stabilization diagrams)."""
+    return _analyse(config, _simulate(config, deflation_pct, 0))
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -497,8 +563,34 @@ def _aligned_shape(shape: Sequence[float], reference: np.ndarray) -> np.ndarray:
     return s * float(s @ reference) / float(s @ s)
 
 
+def corner_share(shape: Sequence[float], wheel: str) -> float:
+    """Share of the deflated corner in a shape, ``|phi_w| / ||phi||`` (-).
+
+    Independent of how the shape is scaled; 0.5 for every corner of a shape with
+    four equal components.
+    """
+    s = np.asarray(shape, dtype=float)
+    return float(abs(s[CORNERS.index(wheel)]) / np.linalg.norm(s))
+
+
+def drive_value(record: dict[str, Any], quantity: str, wheel: str) -> float:
+    """One of :data:`SCALARS` of a mode in one drive (an :func:`analysis_record` entry)."""
+    if quantity == "corner_share":
+        return corner_share(record["shape"], wheel)
+    return float(record[quantity])
+
+
+def model_value(model: ModelMode, quantity: str, wheel: str) -> float:
+    """One of :data:`SCALARS` (or ``mac``, 1 by definition) of a model mode."""
+    if quantity == "corner_share":
+        return corner_share(model.shape, wheel)
+    if quantity == "mac":
+        return 1.0
+    return float(getattr(model, quantity))
+
+
 def mode_statistics(
-    found: list[dict[str, Any]], n_drives: int, model: ModelMode
+    found: list[dict[str, Any]], n_drives: int, model: ModelMode, wheel: str
 ) -> dict[str, object]:
     """SSI statistics of one label at one deflation and duration.
 
@@ -510,22 +602,25 @@ def mode_statistics(
         Drives analysed.
     model : ModelMode
         The model's mode (reference for shape alignment and MAC).
+    wheel : str
+        The deflated corner (for ``corner_share``).
 
     Returns
     -------
     dict
         ``detection_rate``, ``merged_rate`` (share of the detections that stand
-        for both wheels of an axle), statistics of every :data:`QUANTITIES` and
-        per-corner statistics of ``shape`` (aligned to the model's shape by least
-        squares) and ``energy_by_corner``.
+        for both wheels of an axle), statistics (:func:`_stats`) of every
+        :data:`SCALARS` and of ``mac`` (with the model's shape), and per-corner
+        statistics of ``shape`` (aligned to the model's shape by least squares)
+        and of ``energy_by_corner``.
     """
     out: dict[str, object] = {
         "detection_rate": len(found) / n_drives,
         "merged_rate": (sum(r["merged"] for r in found) / len(found)) if found else None,
     }
     ref = model.shape
-    for q in ("f_hz", "zeta", "energy_pct", "rms_mps2"):
-        out[q] = _stats([r[q] for r in found])
+    for q in SCALARS:
+        out[q] = _stats([drive_value(r, q, wheel) for r in found])
     shapes = np.array([_aligned_shape(r["shape"], ref) for r in found]).reshape(-1, 4)
     macs = [float((s @ ref) ** 2 / ((s @ s) * (ref @ ref))) for s in shapes]
     out["mac"] = _stats(macs)
@@ -535,19 +630,20 @@ def mode_statistics(
     return out
 
 
-def _model_value(model: ModelMode, quantity: str) -> float:
-    return 1.0 if quantity == "mac" else float(getattr(model, quantity))
-
-
 def _slope_per_10(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """Least-squares slope of ``y`` per 10 % deflation and its standard error."""
-    if x.size < 3 or np.ptp(x) == 0:
-        slope = float(np.polyfit(x, y, 1)[0]) * 10 if np.ptp(x) > 0 and x.size >= 2 else math.nan
-        return slope, math.nan
-    coef, cov = np.polyfit(x, y, 1, cov="unscaled")
-    resid = y - np.polyval(coef, x)
-    sigma2 = float(resid @ resid) / (x.size - 2)
-    return 10.0 * float(coef[0]), 10.0 * math.sqrt(sigma2 * float(cov[0, 0]))
+    """Least-squares slope of ``y`` over ``x`` (%), per 10 %, and its standard error.
+
+    NaN when ``x`` does not vary; the standard error needs three points or more.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    sxx = float(((x - x.mean()) ** 2).sum()) if x.size else 0.0
+    if sxx == 0:
+        return math.nan, math.nan
+    slope = float(((x - x.mean()) * (y - y.mean())).sum()) / sxx
+    if x.size < 3:
+        return 10.0 * slope, math.nan
+    resid = y - y.mean() - slope * (x - x.mean())
+    return 10.0 * slope, 10.0 * math.sqrt(float(resid @ resid) / (x.size - 2) / sxx)
 
 
 def _pooled_std(groups: list[list[float]]) -> float:
@@ -571,6 +667,26 @@ def _pooled_robust_std(groups: list[list[float]]) -> float:
     return ROBUST_SCALE * float(np.median(dev)) if dev else math.nan
 
 
+def _scatter(groups: list[list[float]], slope: float, n_drives: int) -> dict[str, float]:
+    """Single-drive scatter of one feature at one duration against its change per 10 %.
+
+    ``groups`` holds the feature's values per deflation, over the drives where the
+    mode was found; ``n_drives`` drives were analysed per deflation.
+    """
+    std, robust = _pooled_std(groups), _pooled_robust_std(groups)
+    ratio = abs(slope) / std if std > 0 else math.nan
+    ratio_robust = abs(slope) / robust if robust > 0 else math.nan
+    return {
+        "std": std,
+        "robust_std": robust,
+        "ratio": ratio,
+        "ratio_robust": ratio_robust,
+        "detectable_deflation_pct": 20.0 / ratio if ratio > 0 else math.inf,
+        "detectable_deflation_pct_robust": 20.0 / ratio_robust if ratio_robust > 0 else math.inf,
+        "detection_rate": float(np.mean([len(g) for g in groups]) / n_drives),
+    }
+
+
 def sensitivity(
     config: StudyConfig,
     models: dict[float, dict[str, ModelMode]],
@@ -578,54 +694,54 @@ def sensitivity(
 ) -> dict[str, dict[str, dict[str, object]]]:
     """Change per 10 % deflation against the single-drive SSI scatter, per label and quantity.
 
+    Parameters
+    ----------
+    config : StudyConfig
+        The study.
+    models : dict
+        :func:`model_modes` per deflation (%).
+    per_drive : dict
+        Per deflation (%) and duration (s), the :func:`run_drive` records.
+
     Returns
     -------
     dict
-        ``[label][quantity]`` with ``model_change_per_10pct`` (model slope),
-        ``model_change_per_10pct_rel`` (relative to the least deflated case, %),
-        ``ssi_change_per_10pct`` and its standard error (slope of the individual
-        estimates at ``duration_s``), and per duration (s): ``std`` (pooled over
-        deflations), ``ratio`` = ``|model slope| / std`` and
-        ``detectable_deflation_pct`` = ``2 std / |model slope per %|``, the
-        deflation that moves the feature by two single-drive standard deviations.
+        ``[label][quantity]`` for every :data:`SCALARS`, with
+        ``model_change_per_10pct`` (slope of the model's values over the
+        deflations, per 10 %), ``model_change_per_10pct_rel`` (the same relative to
+        the least deflated case, %), ``ssi_change_per_10pct`` and its standard
+        error ``ssi_change_per_10pct_se`` (slope of the individual SSI estimates at
+        ``duration_s``), and ``by_duration[T]`` per duration ``T`` (s): ``std``
+        (pooled over the deflations) and ``robust_std`` (1.4826 MAD), the ratios
+        ``|model slope| / std`` and ``/ robust_std``, the deflation that moves the
+        feature by two single-drive std (``detectable_deflation_pct``, and
+        ``..._robust``) and the mean detection rate.
     """
     d = np.asarray(config.deflations_pct)
+    w = config.wheel
+
+    def values(label: str, q: str, t: float) -> list[list[float]]:
+        return [[drive_value(r[label], q, w) for r in per_drive[v][t] if label in r] for v in d]
+
     out: dict[str, dict[str, dict[str, object]]] = {}
     for label in LABELS:
         out[label] = {}
-        for q in ("f_hz", "zeta", "energy_pct", "rms_mps2"):
-            y = np.array([getattr(models[v][label], q) for v in d])
-            slope = _slope_per_10(d, y)[0] if d.size > 1 else math.nan
-            rows = [
-                (v, r[label][q]) for v in d for r in per_drive[v][config.duration_s] if label in r
-            ]
-            xs = np.array([a for a, _ in rows], dtype=float)
-            ys = np.array([b for _, b in rows], dtype=float)
-            ssi_slope, ssi_se = _slope_per_10(xs, ys) if len(rows) > 2 else (math.nan, math.nan)
-            entry: dict[str, object] = {
+        for q in SCALARS:
+            model = np.array([model_value(models[v][label], q, w) for v in d])
+            slope = _slope_per_10(d, model)[0]
+            found = values(label, q, config.duration_s)
+            x = np.concatenate([np.full(len(g), v) for v, g in zip(d, found, strict=True)])
+            ssi_slope, ssi_se = _slope_per_10(x, np.concatenate([np.asarray(g) for g in found]))
+            out[label][q] = {
                 "model_change_per_10pct": slope,
-                "model_change_per_10pct_rel": 100.0 * slope / y[0] if y[0] else math.nan,
+                "model_change_per_10pct_rel": 100.0 * slope / model[0] if model[0] else math.nan,
                 "ssi_change_per_10pct": ssi_slope,
                 "ssi_change_per_10pct_se": ssi_se,
-                "by_duration": {},
+                "by_duration": {
+                    _key(t): _scatter(values(label, q, t), slope, config.seeds)
+                    for t in config.durations_s
+                },
             }
-            for t in config.durations_s:
-                groups = [[r[label][q] for r in per_drive[v][t] if label in r] for v in d]
-                std, robust = _pooled_std(groups), _pooled_robust_std(groups)
-                ratio = abs(slope) / std if std > 0 else math.nan
-                ratio_robust = abs(slope) / robust if robust > 0 else math.nan
-                entry["by_duration"][_key(t)] = {
-                    "std": std,
-                    "robust_std": robust,
-                    "ratio": ratio,
-                    "ratio_robust": ratio_robust,
-                    "detectable_deflation_pct": 20.0 / ratio if ratio > 0 else math.inf,
-                    "detectable_deflation_pct_robust": (
-                        20.0 / ratio_robust if ratio_robust > 0 else math.inf
-                    ),
-                    "detection_rate": float(np.mean([len(g) for g in groups]) / config.seeds),
-                }
-            out[label][q] = entry
     return out
 
 
@@ -695,13 +811,21 @@ def _deflation_summary(
     for t in config.durations_s:
         records = drives[t]
         ssi[_key(t)] = {
-            label: mode_statistics([r[label] for r in records if label in r], len(records), m)
+            label: mode_statistics(
+                [r[label] for r in records if label in r], len(records), m, config.wheel
+            )
             for label, m in model.items()
         }
     return {
         "deflation_pct": deflation,
         "pressure_bar": config.pressure_bar(deflation),
-        "model": {label: m.to_dict() for label, m in model.items()},
+        "failed_analyses": {
+            _key(t): sum(FAILED in r for r in drives[t]) for t in config.durations_s
+        },
+        "model": {
+            label: m.to_dict() | {"corner_share": corner_share(m.shape, config.wheel)}
+            for label, m in model.items()
+        },
         "ssi": ssi,
     }
 
@@ -739,13 +863,23 @@ def run_study(
     -------
     StudyResult
     """
+    with _pool(config.workers) as pool:
+        result = _compute(config, pool, progress)
+        if report_dir is not None:
+            write_report(result, report_dir, pool)
+    return result
+
+
+def _compute(
+    config: StudyConfig, pool: Any, progress: Callable[[int], object] | None
+) -> StudyResult:
     models = {
         d: model_modes(
             config.vehicle(d), config.road, config.fs_hz, config.duration_s, config.noise
         )
         for d in config.deflations_pct
     }
-    results = _run_drives(config, progress)
+    results = _run_drives(config, pool, progress)
     per_drive: dict[float, dict[float, list[dict]]] = {
         d: {t: [] for t in config.durations_s} for d in config.deflations_pct
     }
@@ -766,14 +900,9 @@ def run_study(
         "deflations": deflations,
         "sensitivity": sensitivity(config, models, per_drive),
     }
-    stab = {
-        d: analyse(_simulate(config, d, 0), config.fs_hz, method=config.method)
-        for d in config.stabilization_deflations_pct
-    }
-    result = StudyResult(config, _json_ready(summary), models, per_drive, stab)  # type: ignore[arg-type]
-    if report_dir is not None:
-        write_report(result, report_dir)
-    return result
+    cases = config.stabilization_deflations_pct
+    stab = dict(zip(cases, pool.map(partial(_stabilization_case, config), cases), strict=True))
+    return StudyResult(config, _json_ready(summary), models, per_drive, stab)  # type: ignore[arg-type]
 
 
 DEFINITIONS = {
@@ -798,59 +927,199 @@ DEFINITIONS = {
 # ----------------------------------------------------------------------------- output
 
 
-def write_report(result: StudyResult, report_dir: str | os.PathLike[str]) -> list[Path]:
-    """Write ``study.json`` and every figure into ``report_dir`` (atomically)."""
+def write_report(
+    result: StudyResult, report_dir: str | os.PathLike[str], pool: Any = None
+) -> list[Path]:
+    """Write ``study.json``, ``summary.md`` and every figure into ``report_dir`` (atomically).
+
+    Parameters
+    ----------
+    result : StudyResult
+        The study.
+    report_dir : path
+        Output folder (created).
+    pool : Executor, optional
+        Draws the figures in parallel (in this process if omitted).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     folder = Path(report_dir)
     folder.mkdir(parents=True, exist_ok=True)
     text = json.dumps(result.summary, indent=1, allow_nan=False)
     atomic_write_bytes(folder / "study.json", (text + "\n").encode())
-    result.figures = write_figures(result, folder)
-    return [folder / "study.json", *result.figures]
+    atomic_write_bytes(folder / "summary.md", format_summary(result).encode())
+    result.figures = write_figures(result, folder, pool)
+    written = [folder / "study.json", folder / "summary.md", *result.figures]
+    _readable(written)
+    return written
+
+
+def _readable(paths: Iterable[Path]) -> None:
+    """Give report files a normal file's permissions, 0666 less the umask.
+
+    The temporary files behind the atomic writes are private (0600).
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    for path in paths:
+        path.chmod(0o666 & ~umask)
 
 
 def format_summary(result: StudyResult) -> str:
-    """Text tables of the study: SSI versus model per deflation, and the sensitivity."""
+    """The study as Markdown tables (what ``summary.md`` holds and the CLI prints).
+
+    Table 2 against the model, the SSI baseline against the paper's, per mode
+    and deflation the model's value and the SSI mean +- std (detection rate) of
+    frequency, damping ratio, modal energy and corner share, and the sensitivity.
+    """
     cfg = result.config
-    s = result.summary
-    key = _key(cfg.duration_s)
-    lines = [
-        f"SSI ({cfg.method}, {cfg.duration_s:g} s, {cfg.seeds} drives) vs model; "
-        f"{cfg.wheel} deflated; mean +- std (detection rate)"
+    parts = [
+        f"# Study: {_study_title(cfg)}",
+        "## Table 2 against the model (undamped natural frequency, damping ratio)",
+        _table2_markdown(result.summary["table2"]),  # type: ignore[arg-type]
+        f"## SSI baseline at {cfg.pressure_bar(cfg.deflations_pct[0]):.2f} bar",
+        _baseline_markdown(result.summary["ssi_baseline"]),  # type: ignore[arg-type]
     ]
-    lines.append(f"{'mode':9s} " + " ".join(f"{d['pressure_bar']:>22.2f}" for d in s["deflations"]))
-    for label in LABELS:
-        for q, fmt in (("f_hz", "{:.3f}"), ("zeta", "{:.3f}")):
-            cells = []
-            for d in s["deflations"]:
-                st = d["ssi"][key][label]
-                mean, std = st[q]["mean"], st[q]["std"]
-                model = fmt.format(d["model"][label][q])
-                est = "-" if mean is None else fmt.format(mean) + "+-" + fmt.format(std or 0.0)
-                cells.append(f"{model}|{est}({st['detection_rate']:.0%})")
-            lines.append(f"{label + ' ' + q[0]:9s} " + " ".join(f"{c:>22s}" for c in cells))
-    lines.append("")
-    lines.append(sensitivity_table(result.summary["sensitivity"], cfg.durations_s))  # type: ignore[arg-type]
+    for q, digits in (("f_hz", 3), ("zeta", 3), ("energy_pct", 2), ("corner_share", 3)):
+        title = QUANTITY_AXES[q].format(wheel=cfg.wheel)
+        parts += [
+            f"## {title}: model / SSI mean +- std (detection rate)",
+            _by_pressure(result, q, digits),
+        ]
+    parts += [
+        "## Sensitivity: model change per 10 % deflation against the single-drive SSI std",
+        sensitivity_table(result.summary["sensitivity"], cfg.durations_s),  # type: ignore[arg-type]
+    ]
+    return "\n\n".join(parts) + "\n"
+
+
+def _markdown(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines)
+
+
+def _table2_markdown(rows: list[dict]) -> str:
+    return _markdown(
+        (
+            "mode",
+            "Table 2 f_n (Hz)",
+            "model f_n (Hz)",
+            "diff",
+            "Table 2 zeta",
+            "model zeta",
+            "diff",
+            "model damped pole f (Hz)",
+        ),
+        [
+            (
+                r["label"],
+                f"{r['paper_f_undamped_hz']:.4g}",
+                f"{r['model_f_undamped_hz']:.4f}",
+                f"{r['f_diff_pct']:+.2f} %",
+                f"{r['paper_zeta']:.4g}",
+                f"{r['model_zeta']:.4f}",
+                f"{r['zeta_diff_pct']:+.1f} %",
+                f"{r['model_f_hz']:.3f}",
+            )
+            for r in rows
+        ],
+    )
+
+
+def _pm(stats: dict, digits: int) -> str:
+    if stats["mean"] is None:
+        return "-"
+    return f"{stats['mean']:.{digits}f} +- {_nan(stats['std']):.{digits}f}"
+
+
+def _baseline_markdown(rows: list[dict]) -> str:
+    return _markdown(
+        (
+            "mode",
+            "paper SSI f (Hz)",
+            "model pole f (Hz)",
+            "SSI f mean +- std (median)",
+            "paper SSI zeta",
+            "model zeta",
+            "SSI zeta mean +- std (median)",
+            "found",
+        ),
+        [
+            (
+                r["label"],
+                f"{r['paper_f_hz']:.3f}",
+                f"{r['model_f_hz']:.3f}",
+                f"{_pm(r['ssi_f_hz'], 3)} ({_nan(r['ssi_f_hz']['median']):.3f})",
+                f"{r['paper_zeta']:.4f}",
+                f"{r['model_zeta']:.4f}",
+                f"{_pm(r['ssi_zeta'], 3)} ({_nan(r['ssi_zeta']['median']):.3f})",
+                f"{r['ssi_detection_rate']:.0%}",
+            )
+            for r in rows
+        ],
+    )
+
+
+def _by_pressure(result: StudyResult, quantity: str, digits: int) -> str:
+    cfg = result.config
+    rows = result.summary["deflations"]
+    header = ["mode"] + [f"{r['pressure_bar']:.2f} bar (-{r['deflation_pct']:g} %)" for r in rows]
+    body = []
+    for label in LABELS:
+        cells = [label]
+        for r in rows:  # type: ignore[union-attr]
+            st = r["ssi"][_key(cfg.duration_s)][label]
+            model = r["model"][label][quantity]
+            cells.append(
+                f"{model:.{digits}f} / {_pm(st[quantity], digits)} ({st['detection_rate']:.0%})"
+            )
+        body.append(cells)
+    return _markdown(header, body)
 
 
 def sensitivity_table(table: dict, durations_s: Sequence[float]) -> str:
-    """Markdown table: per mode and quantity, model change per 10 % and |change| / std."""
-    head = " | ".join(f"std {t:g} s | ratio {t:g} s" for t in durations_s)
-    lines = [f"| mode | quantity | model change / 10 % | SSI change / 10 % | {head} |"]
-    lines.append("|" + "---|" * (4 + 2 * len(durations_s)))
+    """Markdown table: per mode and quantity, model change per 10 % and |change| / std.
+
+    Columns: the model's change per 10 % deflation (absolute and relative), the
+    SSI estimates' fitted change (+- its standard error), the pooled single-drive
+    SSI std and the ratio |model change| / std at every duration, the ratio with
+    the robust std and the deflation that moves the feature by two single-drive
+    std (and two robust std), both at the longest duration.
+    """
+    longest = _key(max(durations_s))
+    header = ["mode", "quantity", "model change / 10 %", "SSI change / 10 %"]
+    header += [f"std {t:g} s" for t in durations_s]
+    header += [f"ratio {t:g} s" for t in durations_s]
+    header += [f"ratio (robust std) {longest} s", f"2-std deflation {longest} s (robust)"]
+    rows = []
     for label, per_q in table.items():
-        for q in ("f_hz", "zeta", "energy_pct"):
+        for q in ("f_hz", "zeta", "energy_pct", "corner_share"):
             e = per_q[q]
-            rel = _fmt(e["model_change_per_10pct_rel"], 2)
-            cells = [f"{_fmt(e['model_change_per_10pct'])} ({rel} %)"]
-            cells.append(
-                f"{_fmt(e['ssi_change_per_10pct'])} +- {_fmt(e['ssi_change_per_10pct_se'])}"
-            )
-            for t in durations_s:
-                b = e["by_duration"][_key(t)]
-                cells += [_fmt(b["std"]), _fmt(b["ratio"], 2)]
-            lines.append(f"| {label} | {q} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+            by = e["by_duration"]
+            cells = [
+                label,
+                q,
+                f"{_fmt(e['model_change_per_10pct'], 3)} "
+                f"({_fmt(e['model_change_per_10pct_rel'], 2)} %)",
+                f"{_fmt(e['ssi_change_per_10pct'], 3)} +- {_fmt(e['ssi_change_per_10pct_se'], 2)}",
+            ]
+            cells += [_fmt(by[_key(t)]["std"], 3) for t in durations_s]
+            cells += [_fmt(by[_key(t)]["ratio"], 2) for t in durations_s]
+            cells += [
+                _fmt(by[longest]["ratio_robust"], 2),
+                f"{_pct(by[longest]['detectable_deflation_pct'])} "
+                f"({_pct(by[longest]['detectable_deflation_pct_robust'])})",
+            ]
+            rows.append(cells)
+    return _markdown(header, rows)
+
+
+def _pct(value: float | None) -> str:
+    return "> 100 %" if value is None or not value <= 100 else f"{value:.0f} %"
 
 
 def _fmt(value: float | None, digits: int = 4) -> str:
@@ -869,6 +1138,7 @@ QUANTITY_AXES = {
     "zeta": "damping ratio (-)",
     "rms_mps2": "RMS modal response (m/s$^2$)",
     "energy_pct": "modal energy (%)",
+    "corner_share": "{wheel} corner's share of the shape (-)",
 }
 
 
@@ -881,17 +1151,17 @@ def _pyplot() -> Any:
     return plt
 
 
-def write_figures(result: StudyResult, folder: Path) -> list[Path]:
-    """Draw every figure of the report into ``folder``; returns the PNG paths."""
-    return [
-        plot_modes_vs_pressure(result, BODY_LABELS, folder / "fig4_body_modes.png"),
-        plot_modes_vs_pressure(result, WHEEL_LABELS, folder / "fig4_wheel_modes.png"),
-        plot_stabilization_cases(result, folder / "fig5_stabilization.png"),
-        plot_body_shapes(result, folder / "fig6_body_shapes.png"),
-        plot_body_shapes_3d(result, folder / "fig6_body_shapes_3d.png"),
-        plot_modal_energy(result, folder / "fig7_modal_energy.png"),
-        plot_sensitivity(result, folder / "sensitivity.png"),
-    ]
+def _draw(result: StudyResult, job: tuple[str, Path]) -> Path:
+    """Draw figure ``job = (file name, folder)`` of :data:`FIGURES`."""
+    name, folder = job
+    function, extra = FIGURES[name]
+    return function(result, *extra, folder / name)
+
+
+def write_figures(result: StudyResult, folder: Path, pool: Any = None) -> list[Path]:
+    """Draw every figure of :data:`FIGURES` into ``folder``; returns the PNG paths."""
+    jobs = [(name, folder) for name in FIGURES]
+    return list((pool or _InProcess()).map(partial(_draw, result), jobs))
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 100) -> Path:
@@ -960,7 +1230,7 @@ def series(result: StudyResult, label: str, quantity: str, corners: Sequence[str
             ]
             stats.append(_stats(values))
         else:
-            model.append(_model_value(result.models[d][label], quantity))
+            model.append(model_value(result.models[d][label], quantity, cfg.wheel))
             stats.append(st[quantity])
     return Series(
         pressure_bar=np.array([cfg.pressure_bar(d) for d in cfg.deflations_pct]),
@@ -1017,16 +1287,18 @@ def _paper_markers(ax: Any, label: str, quantity: str, nominal_bar: float) -> No
 
 
 def plot_modes_vs_pressure(result: StudyResult, labels: Sequence[str], path: Path) -> Path:
-    """Figure 4 analogue: frequency, damping ratio and RMS modal response vs pressure.
+    """Figure 4 analogue: frequency, damping ratio and shape magnitude vs pressure.
 
-    One column per label; the model's exact values as lines (the undamped
+    Rows: frequency, damping ratio, RMS modal response and the deflated corner's
+    share of the mode shape (:func:`corner_share`), the two readings of "shape
+    magnitude". One column per label; the model's exact values as lines (the undamped
     frequency dashed), the SSI mean +- std and median over the drives, the
     paper's Table 2 and SSI baseline values as markers at nominal pressure.
     """
     plt = _pyplot()
     cfg = result.config
-    rows = ("f_hz", "zeta", "rms_mps2")
-    fig, axes = plt.subplots(3, len(labels), figsize=(3.0 * len(labels), 7.6), squeeze=False)
+    rows = ("f_hz", "zeta", "rms_mps2", "corner_share")
+    fig, axes = plt.subplots(4, len(labels), figsize=(3.0 * len(labels), 9.8), squeeze=False)
     for j, label in enumerate(labels):
         for i, q in enumerate(rows):
             ax = axes[i, j]
@@ -1048,7 +1320,7 @@ def plot_modes_vs_pressure(result: StudyResult, labels: Sequence[str], path: Pat
                     f"{label}: model f {_nan(rel):+.2f} % per 10 %\nfound in {found}", fontsize=8
                 )
             if j == 0:
-                ax.set_ylabel(QUANTITY_AXES[q], fontsize=8)
+                ax.set_ylabel(QUANTITY_AXES[q].format(wheel=cfg.wheel), fontsize=8)
             if i == len(rows) - 1:
                 ax.set_xlabel(f"{cfg.wheel} tyre pressure (bar)", fontsize=8)
     handles, names = axes[0, 0].get_legend_handles_labels()
@@ -1295,24 +1567,28 @@ def plot_body_shapes_3d(result: StudyResult, path: Path) -> Path:
 def plot_modal_energy(result: StudyResult, path: Path) -> Path:
     """Figure 7 analogue: change of modal energy with pressure, front against rear.
 
-    Panels: (a) the roll mode's energy at the deflated axle's corners and at the
-    other axle's; (b) the deflated axle's wheel-hop modes; (c) the other axle's;
-    (d) bounce and pitch. Each curve is the change from the least deflated case,
-    in percentage points of the vibration energy (the paper plots energy
-    differences); model lines and SSI mean +- std (single-drive scatter).
+    Panels: the roll, bounce and pitch modes' energy at the deflated axle's
+    corners and at the other axle's; the wheel-hop modes of the deflated axle and
+    of the other axle; bounce and pitch in total. Each curve is the change from
+    the least deflated case, in percentage points of the vibration energy (the
+    paper plots energy differences); model lines and SSI mean +- std
+    (single-drive scatter).
     """
     plt = _pyplot()
     cfg = result.config
     axle = cfg.wheel[0]
     near = tuple(c for c in CORNERS if c[0] == axle)
     far = tuple(c for c in CORNERS if c[0] != axle)
-    panels = (
-        ("(a) roll mode, by axle", [("roll", near), ("roll", far)]),
-        ("(b) wheel hop, deflated axle", [(f"wheel_{c}", ()) for c in near]),
-        ("(c) wheel hop, other axle", [(f"wheel_{c}", ()) for c in far]),
-        ("(d) bounce and pitch", [("bounce", ()), ("pitch", ())]),
-    )
-    fig, axes = plt.subplots(2, 2, figsize=(11, 9.6))
+    panels = [
+        (f"({k}) {label} mode, by axle", [(label, near), (label, far)])
+        for k, label in zip("abc", BODY_LABELS, strict=True)
+    ]
+    panels += [
+        ("(d) wheel hop, deflated axle", [(f"wheel_{c}", ()) for c in near]),
+        ("(e) wheel hop, other axle", [(f"wheel_{c}", ()) for c in far]),
+        ("(f) bounce and pitch, whole mode", [("bounce", ()), ("pitch", ())]),
+    ]
+    fig, axes = plt.subplots(2, 3, figsize=(16, 9.6))
     for ax, (title, curves) in zip(axes.flat, panels, strict=True):
         for k, (label, corners) in enumerate(curves):
             s = series(result, label, "energy_pct", corners)
@@ -1335,6 +1611,16 @@ def plot_modal_energy(result: StudyResult, path: Path) -> Path:
                 color=colour,
                 mfc="white",
             )
+        changes = [series(result, lab, "energy_pct", c).model for lab, c in curves]
+        text = " / ".join(f"{m[-1] - m[0]:+.2f}" for m in changes)
+        ax.text(
+            0.02,
+            0.97,
+            f"model change at {cfg.pressure_bar(cfg.deflations_pct[-1]):.2f} bar: {text} pp",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=7,
+        )
         ax.axhline(0, color="0.5", lw=0.8)
         _pressure_axis(ax, cfg)
         ax.set_title(title, fontsize=9)
@@ -1351,10 +1637,10 @@ def plot_sensitivity(result: StudyResult, path: Path) -> Path:
     plt = _pyplot()
     cfg = result.config
     table = result.summary["sensitivity"]
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.9), sharey=True)
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.9), sharey=True)
     x = np.arange(len(LABELS))
     width = 0.8 / len(cfg.durations_s)
-    for ax, q in zip(axes, ("f_hz", "zeta", "energy_pct"), strict=True):
+    for ax, q in zip(axes, ("f_hz", "zeta", "energy_pct", "corner_share"), strict=True):
         for k, t in enumerate(cfg.durations_s):
             rows = [table[lab][q]["by_duration"][_key(t)] for lab in LABELS]
             pos = x + (k - (len(cfg.durations_s) - 1) / 2) * width
@@ -1369,7 +1655,7 @@ def plot_sensitivity(result: StudyResult, path: Path) -> Path:
         ax.axhline(1.0, color=PAPER_COLOR, lw=1, ls="--")
         ax.set_yscale("log")
         ax.set_xticks(x, [lab.replace("wheel_", "wheel\n") for lab in LABELS])
-        ax.set_title(QUANTITY_AXES[q].split(" (")[0], fontsize=9)
+        ax.set_title(QUANTITY_AXES[q].format(wheel=cfg.wheel).split(" (")[0], fontsize=9)
         ax.tick_params(labelsize=7)
     axes[0].set_ylabel("|change per 10 % deflation| / SSI std (-)", fontsize=8)
     axes[0].legend(fontsize=6)
@@ -1378,3 +1664,15 @@ def plot_sensitivity(result: StudyResult, path: Path) -> Path:
     )
     fig.tight_layout(rect=(0, 0, 1, 0.93))
     return save_figure(fig, path)
+
+
+FIGURES: dict[str, tuple[Callable[..., Path], tuple[Any, ...]]] = {
+    "fig4_body_modes.png": (plot_modes_vs_pressure, (BODY_LABELS,)),
+    "fig4_wheel_modes.png": (plot_modes_vs_pressure, (WHEEL_LABELS,)),
+    "fig5_stabilization.png": (plot_stabilization_cases, ()),
+    "fig6_body_shapes.png": (plot_body_shapes, ()),
+    "fig6_body_shapes_3d.png": (plot_body_shapes_3d, ()),
+    "fig7_modal_energy.png": (plot_modal_energy, ()),
+    "sensitivity.png": (plot_sensitivity, ()),
+}
+"""Every figure of a report: file name, drawing function and its extra arguments."""

@@ -335,10 +335,15 @@ def load(path: str | os.PathLike[str]) -> Dataset:
 
 
 def config_key(config: DatasetConfig) -> str:
-    """Short stable hash of a configuration, for cache file names."""
+    """Short stable hash of a configuration and of the code version, for cache file names."""
     import hashlib
 
-    text = json.dumps(config.to_dict(), sort_keys=True)
+    from generator import __version__
+
+    text = json.dumps(
+        {"config": config.to_dict(), "version": __version__, "schema": SCHEMA.version},
+        sort_keys=True,
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 

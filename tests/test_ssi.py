@@ -247,3 +247,46 @@ def test_ssi_rejects_orders_above_the_block_rows() -> None:
     y = plain(chain_record())[:4000]
     with pytest.raises(IdentificationError, match="exceeds"):
         ssi_cov(y, FS_HZ, block_rows=4, orders=(20,))
+
+
+def test_wheel_space_makes_the_wheel_templates_nearly_orthogonal() -> None:
+    from features.labels import BodyGeometry
+    from features.stabilization import wheel_scores
+
+    geometry = BodyGeometry()
+    w, p = geometry.to_wheel_space(), geometry.from_wheel_space()
+    np.testing.assert_allclose(w @ p, np.eye(3), atol=1e-12)
+    templates = geometry.wheel_templates()
+    scores = wheel_scores(templates, geometry)
+    np.testing.assert_allclose(np.diag(scores), 1.0, atol=1e-12)
+    off = scores[~np.eye(4, dtype=bool)]
+    np.testing.assert_allclose(off, 1 / 9, atol=1e-12)
+    # In corner coordinates the diagonal templates fl/rr overlap far more.
+    assert mac(templates[0], templates[3]) > 0.5
+
+
+def test_map_outputs_keeps_poles_and_maps_correlations() -> None:
+    from features.ssi import map_outputs, ssi_cov
+
+    y = plain(chain_record())[:, :3]
+    result = ssi_cov(y, FS_HZ, block_rows=10, orders=(6,))
+    p = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, -1.0], [2.0, 0.0, 1.0], [0.3, 0.3, 0.3]])
+    mapped = map_outputs(result, p)
+    np.testing.assert_allclose(mapped.models[0].mu, result.models[0].mu)
+    model, orig = mapped.models[0], result.models[0]
+    r3 = model.C @ np.linalg.matrix_power(model.A, 2) @ model.G
+    np.testing.assert_allclose(
+        r3, p @ orig.C @ np.linalg.matrix_power(orig.A, 2) @ orig.G @ p.T, atol=1e-10
+    )
+    np.testing.assert_allclose(mapped.r0, p @ result.r0 @ p.T, rtol=1e-12)
+
+
+def test_wheel_band_finds_a_deflated_front_wheel_lowered() -> None:
+    from features.analysis import analyse
+    from generator import presets, simulate_drive
+
+    healthy = analyse(simulate_drive(presets.paper(), duration_s=60.0, seed=1).acc, 200.0)
+    faulty_params = presets.paper().with_deflation(fl=40)
+    faulty = analyse(simulate_drive(faulty_params, duration_s=60.0, seed=1).acc, 200.0)
+    f_ok, f_bad = healthy.by_label()["wheel_fl"].f_hz, faulty.by_label()["wheel_fl"].f_hz
+    assert f_bad < 0.95 * f_ok
