@@ -952,20 +952,7 @@ def write_report(
     atomic_write_bytes(folder / "study.json", (text + "\n").encode())
     atomic_write_bytes(folder / "summary.md", format_summary(result).encode())
     result.figures = write_figures(result, folder, pool)
-    written = [folder / "study.json", folder / "summary.md", *result.figures]
-    _readable(written)
-    return written
-
-
-def _readable(paths: Iterable[Path]) -> None:
-    """Give report files a normal file's permissions, 0666 less the umask.
-
-    The temporary files behind the atomic writes are private (0600).
-    """
-    umask = os.umask(0)
-    os.umask(umask)
-    for path in paths:
-        path.chmod(0o666 & ~umask)
+    return [folder / "study.json", folder / "summary.md", *result.figures]
 
 
 def format_summary(result: StudyResult) -> str:
@@ -1658,7 +1645,7 @@ def plot_sensitivity(result: StudyResult, path: Path) -> Path:
         ax.set_title(QUANTITY_AXES[q].format(wheel=cfg.wheel).split(" (")[0], fontsize=9)
         ax.tick_params(labelsize=7)
     axes[0].set_ylabel("|change per 10 % deflation| / SSI std (-)", fontsize=8)
-    axes[0].legend(fontsize=6)
+    axes[-1].legend(fontsize=6, loc="upper right")
     fig.suptitle(
         f"Single-drive detectability (dashed: one std per 10 %); {_study_title(cfg)}", fontsize=8
     )

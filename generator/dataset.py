@@ -334,14 +334,31 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     return Dataset(arrays=arrays, meta=meta, path=str(path))
 
 
-def config_key(config: DatasetConfig) -> str:
-    """Short stable hash of a configuration and of the code version, for cache file names."""
+def code_fingerprint() -> str:
+    """Hash of the simulator's and the feature extraction's source code.
+
+    Part of every cache key, so a cached dataset is never reused by code that
+    would make it differently.
+    """
     import hashlib
 
-    from generator import __version__
+    import features
+    import generator
+
+    digest = hashlib.sha256()
+    for package in (generator, features):
+        for source in sorted(Path(package.__file__).parent.glob("*.py")):
+            digest.update(source.name.encode())
+            digest.update(source.read_bytes())
+    return digest.hexdigest()
+
+
+def config_key(config: DatasetConfig) -> str:
+    """Short stable hash of a configuration and of the code, for cache file names."""
+    import hashlib
 
     text = json.dumps(
-        {"config": config.to_dict(), "version": __version__, "schema": SCHEMA.version},
+        {"config": config.to_dict(), "code": code_fingerprint(), "schema": SCHEMA.version},
         sort_keys=True,
     )
     return hashlib.sha256(text.encode()).hexdigest()[:10]

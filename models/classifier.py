@@ -6,9 +6,13 @@ Architecture and choices
   training split's mean and standard deviation (stored with the model). Values
   of modes that were not found (NaN) become 0 after standardisation, i.e. the
   training mean; their ``found`` masks stay inputs.
-- Body: an MLP, ``depth`` hidden layers of ``width`` units (default 2 x 128) with
-  GELU and dropout 0.1 — the inputs are few and tabular, so a small MLP has
-  enough capacity; wider nets did not help on validation.
+- Body: an MLP, ``depth`` hidden layers of ``width`` units (default 3 x 64) with
+  GELU and dropout 0.2. The inputs are few, tabular and noisy, so the net must
+  be small and regularised: on the default validation split 2 x 128 with dropout
+  0.1 and weight decay 1e-4 over-fitted within 60 epochs (macro-F1 0.53), 3 x 64
+  with dropout 0.2, weight decay 1e-3 and learning rate 5e-4 reached 0.57; a
+  gradient-boosted tree ensemble on the same features reached 0.59, so the
+  features, not the network, limit the score.
 - Heads: 5 class logits (none, fl, fr, rl, rr) and 4 deflation outputs, one per
   wheel (%). The deflation reported is that of the predicted wheel (0 for
   "none"); only the true wheel's output is trained, on faulty drives.
@@ -81,14 +85,14 @@ class TyreNet(nn.Module):
 class Hyperparameters:
     """Settings of :class:`TyreFaultClassifier` (see the module docstring)."""
 
-    width: int = 128
-    depth: int = 2
-    dropout: float = 0.1
-    lr: float = 2e-3
-    weight_decay: float = 1e-4
+    width: int = 64
+    depth: int = 3
+    dropout: float = 0.2
+    lr: float = 5e-4
+    weight_decay: float = 1e-3
     batch_size: int = 256
     max_epochs: int = 300
-    patience: int = 30
+    patience: int = 50
     deflation_weight: float = 1.0
     class_balance: bool = True
     val_fraction: float = 0.15
