@@ -87,15 +87,6 @@ SCHEMA_VERSION = "tyre-ssi-study/1"
 SCALARS = ("f_hz", "zeta", "energy_pct", "rms_mps2", "corner_share")
 """Per-mode scalar quantities with statistics and sensitivities in ``study.json``."""
 
-PAPER_TABLE2: dict[str, tuple[float, float]] = {
-    "bounce": (1.0793, 0.212),
-    "pitch": (1.294, 0.2474),
-    "roll": (1.595, 0.3079),
-    "wheel_fl": (10.840, 0.2314),
-    "wheel_fr": (10.840, 0.232),
-    "wheel_rl": (11.532, 0.2438),
-    "wheel_rr": (11.532, 0.2439),
-}
 """The paper's Table 2: undamped natural frequency (Hz) and damping ratio (-) per mode."""
 
 PAPER_SSI_BASELINE: dict[str, tuple[float, float]] = {
@@ -767,7 +758,7 @@ class StudyResult:
 def _table2(config: StudyConfig, healthy: dict[str, ModelMode]) -> list[dict[str, object]]:
     rows = []
     for label in LABELS:
-        f_paper, z_paper = PAPER_TABLE2[label]
+        f_paper, z_paper = presets.PAPER_TABLE2[label]
         m = healthy[label]
         rows.append(
             {
@@ -1256,7 +1247,7 @@ def _paper_markers(ax: Any, label: str, quantity: str, nominal_bar: float) -> No
         return
     ax.plot(
         nominal_bar,
-        PAPER_TABLE2[label][column],
+        presets.PAPER_TABLE2[label][column],
         "s",
         mfc="none",
         color=PAPER_COLOR,

@@ -72,6 +72,17 @@ def paper() -> VehicleParams:
     )
 
 
+PAPER_TABLE2: dict[str, tuple[float, float]] = {
+    "bounce": (1.0793, 0.212),
+    "pitch": (1.294, 0.2474),
+    "roll": (1.595, 0.3079),
+    "wheel_fl": (10.840, 0.2314),
+    "wheel_fr": (10.840, 0.232),
+    "wheel_rl": (11.532, 0.2438),
+    "wheel_rr": (11.532, 0.2439),
+}
+"""The paper's Table 2: undamped natural frequency (Hz) and damping ratio (-) per mode."""
+
 PRESETS: dict[str, Callable[[], VehicleParams]] = {"paper": paper, "table1": table1}
 
 

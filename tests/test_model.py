@@ -8,15 +8,7 @@ from generator.modal import LABELS, undamped_frequencies_hz
 from generator.model import matrices
 
 # Table 2 of the paper: undamped natural frequency (Hz) and damping ratio per mode.
-TABLE2 = {
-    "bounce": (1.0793, 0.212),
-    "pitch": (1.294, 0.2474),
-    "roll": (1.595, 0.3079),
-    "wheel_fl": (10.840, 0.2314),
-    "wheel_fr": (10.840, 0.232),
-    "wheel_rl": (11.532, 0.2438),
-    "wheel_rr": (11.532, 0.2439),
-}
+TABLE2 = presets.PAPER_TABLE2
 
 
 def test_paper_preset_reproduces_table2():
