@@ -38,7 +38,7 @@ from generator.params import ParameterError
 from generator.scenario import ranges_from_dict
 from models.baseline import ThresholdBaseline
 from models.checkpoint import load_checkpoint
-from models.metrics import scores, table
+from models.metrics import operating_points, scores, table
 from models.plots import plot_confusion, plot_deflation, plot_detection
 from train import CACHE_DIR, default_ranges
 
@@ -91,7 +91,14 @@ def score(model: Any, data: Dataset) -> tuple[dict[str, Any], np.ndarray, np.nda
     elapsed = time.perf_counter() - start
     result = scores(data.arrays["label"], data.arrays["deflation_pct"], label, deflation)
     result["inference_ms_per_drive"] = 1e3 * elapsed / max(len(x), 1)
+    result["operating_points"] = operating_points(
+        data.arrays["label"], data.arrays["deflation_pct"], model.predict_proba(x)[:, 0]
+    )
     return result, label, deflation
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f} %"
 
 
 def permutation_importance(model: Any, data: Dataset, seed: int = 0) -> dict[str, float]:
@@ -165,6 +172,12 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
         print(table({"model": result["model"], "baseline": result["baseline"]}))
         ms = [result[k]["inference_ms_per_drive"] for k in ("model", "baseline")]
         print(f"{'inference per drive (ms)':24s}{ms[0]:18.3f}{ms[1]:18.3f}")
+        for k, point in enumerate(result["model"]["operating_points"]):
+            base = result["baseline"]["operating_points"][k]
+            label = f"detection at {100 * point['false_alarm_budget']:.0f} % FA"
+            print(
+                f"{label:24s}{_pct(point['detection_rate']):>18s}{_pct(base['detection_rate']):>18s}"
+            )
     if "importance_macro_f1_drop" in report:
         print("\nmacro-F1 drop when a feature group is shuffled (test split):")
         for group, drop in report["importance_macro_f1_drop"]["model"].items():

@@ -334,6 +334,10 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     return Dataset(arrays=arrays, meta=meta, path=str(path))
 
 
+_NOT_IN_DATASETS = ("__main__.py", "study.py", "plots.py")
+"""Modules that take no part in making a dataset (command lines, figures, the study)."""
+
+
 def code_fingerprint() -> str:
     """Hash of the simulator's and the feature extraction's source code.
 
@@ -348,6 +352,8 @@ def code_fingerprint() -> str:
     digest = hashlib.sha256()
     for package in (generator, features):
         for source in sorted(Path(package.__file__).parent.glob("*.py")):
+            if source.name in _NOT_IN_DATASETS:
+                continue
             digest.update(source.name.encode())
             digest.update(source.read_bytes())
     return digest.hexdigest()

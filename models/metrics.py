@@ -68,6 +68,42 @@ def scores(
     }
 
 
+FALSE_ALARM_BUDGETS = (0.02, 0.05, 0.10)
+"""False-alarm rates at which :func:`operating_points` reports the detection rate."""
+
+
+def operating_points(label: np.ndarray, deflation: np.ndarray, p_none: np.ndarray) -> list[dict]:
+    """Detection rates when the alarm threshold is set for a given false-alarm rate.
+
+    The fault score is ``1 - p(none)``; for each budget in
+    :data:`FALSE_ALARM_BUDGETS` the threshold is the healthy drives' score quantile
+    that lets that share of them raise an alarm, and the detection rate is the share
+    of faulty drives (overall and per deflation bin) whose score exceeds it. This
+    separates what a model knows from where its default decision rule sits.
+    """
+    label, score = np.asarray(label), 1.0 - np.asarray(p_none)
+    healthy, faulty = score[label == 0], label > 0
+    out = []
+    for budget in FALSE_ALARM_BUDGETS:
+        if healthy.size == 0 or not faulty.any():
+            break
+        threshold = float(np.quantile(healthy, 1.0 - budget))
+        alarm = score > threshold
+        bins = []
+        for lo, hi in DEFLATION_BINS:
+            inside = faulty & (deflation >= lo) & ((deflation < hi) | (hi == DEFLATION_BINS[-1][1]))
+            bins.append(float(np.mean(alarm[inside])) if inside.any() else None)
+        out.append(
+            {
+                "false_alarm_budget": budget,
+                "threshold": threshold,
+                "detection_rate": float(np.mean(alarm[faulty])),
+                "bins_detection_rate": bins,
+            }
+        )
+    return out
+
+
 def table(named: dict[str, dict[str, Any]]) -> str:
     """Side-by-side text table of :func:`scores` results, one column per name."""
     rows = [("drives", lambda s: f"{s['n']}")]

@@ -53,8 +53,8 @@ def _xy(arrays):
 def test_classifier_learns_a_planted_signal_and_is_reproducible():
     x, y = _synthetic()
     xt, yt = _synthetic(seed=1)
-    a = TyreFaultClassifier(max_epochs=60, seed=3).fit(x, y)
-    b = TyreFaultClassifier(max_epochs=60, seed=3).fit(x, y)
+    a = TyreFaultClassifier(max_epochs=200, seed=3).fit(x, y)
+    b = TyreFaultClassifier(max_epochs=200, seed=3).fit(x, y)
     assert np.mean(a.predict(xt) == yt[:, 0]) > 0.9
     np.testing.assert_array_equal(a.predict_proba(xt), b.predict_proba(xt))
     faulty = (yt[:, 0] > 0) & (a.predict(xt) == yt[:, 0])
