@@ -155,6 +155,14 @@ def _default_orders(block_rows: int, n_ch: int) -> tuple[int, ...]:
     return tuple(range(2, (block_rows - 1) * n_ch + 1, 2))
 
 
+def _orders_for(y: np.ndarray, block_rows: int, orders: Sequence[int] | None) -> tuple[int, ...]:
+    """The requested model orders, or the default ones for ``y``'s channel count."""
+    if orders is not None:
+        return tuple(orders)
+    n_ch = np.shape(y)[1] if np.ndim(y) == 2 else 0
+    return _default_orders(block_rows, max(n_ch, 1))
+
+
 def output_correlations(y: np.ndarray, max_lag: int) -> np.ndarray:
     """Output correlation matrices ``R_k = E[y[t+k] y[t]^T]`` for ``k = 0 ... max_lag``.
 
@@ -263,8 +271,7 @@ def ssi_cov(
     IdentificationError
         For NaN/inf samples, too short records or orders above ``(i - 1) l``.
     """
-    n_ch = np.shape(y)[1] if np.ndim(y) == 2 else 0
-    orders = tuple(orders) if orders is not None else _default_orders(block_rows, max(n_ch, 1))
+    orders = _orders_for(y, block_rows, orders)
     max_lag = lag_offset + 2 * block_rows
     y = _check_input(y, max_lag, max(orders), block_rows)
     return ssi_cov_from_correlations(
@@ -356,8 +363,7 @@ def ssi_data(
     IdentificationError
         For NaN/inf samples, too short records or orders above ``(i - 1) l``.
     """
-    n_ch = np.shape(y)[1] if np.ndim(y) == 2 else 0
-    orders = tuple(orders) if orders is not None else _default_orders(block_rows, max(n_ch, 1))
+    orders = _orders_for(y, block_rows, orders)
     y = _check_input(y, 2 * block_rows, max(orders), block_rows)
     i, n_ch = block_rows, y.shape[1]
     j = y.shape[0] - 2 * i + 1
