@@ -1,0 +1,51 @@
+"""Modal energy: the decomposition is exact, and it moves the paper's way on simulated drives."""
+
+import numpy as np
+
+from features.analysis import analyse
+from features.energy import mode_variance
+from features.ssi import SsiResult, _model
+from generator import presets, simulate_drive
+
+
+def test_mode_variances_add_up_to_the_models_lag_zero_correlation():
+    # For R_k = C A^(k-1) G the modal terms extrapolated to lag 0 must sum to
+    # diag(C A^-1 G) exactly (an algebraic identity of the eigendecomposition).
+    rng = np.random.default_rng(0)
+    poles = np.exp((-0.3 + 1j * np.array([0.8, 1.7, 2.5])) * 0.1)
+    blocks = [np.array([[p.real, -p.imag], [p.imag, p.real]]) for p in poles]
+    a = np.zeros((6, 6))
+    for k, b in enumerate(blocks):
+        a[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = b
+    t = rng.standard_normal((6, 6))
+    a = t @ a @ np.linalg.inv(t)
+    c, g = rng.standard_normal((4, 6)), rng.standard_normal((6, 4))
+    model = _model(6, a, c, g, 10.0)
+    ssi = SsiResult("cov", 10.0, 4, 0, np.ones(6), np.eye(4), (model,))
+    upper = np.flatnonzero(model.mu.imag > 0)
+    total = sum(mode_variance(ssi, 6, int(i)) for i in upper)
+    np.testing.assert_allclose(total, np.diag(c @ np.linalg.solve(a, g)), rtol=1e-9)
+
+
+def test_front_left_deflation_raises_the_bounce_energy_share():
+    # The model's bounce share rises by about 0.6 points at 40 % front-left
+    # deflation (docs/paper-reproduction.md, Figure 7 analogue). On paired drives
+    # (same road, same noise) SSI must see a rise in nearly every pair.
+    rises = []
+    for seed in range(8):
+        healthy = analyse(
+            simulate_drive(presets.paper(), duration_s=120, noise=0.01, seed=seed).acc, 200.0
+        )
+        faulty = analyse(
+            simulate_drive(
+                presets.paper().with_deflation(fl=40), duration_s=120, noise=0.01, seed=seed
+            ).acc,
+            200.0,
+        )
+        h, f = healthy.by_label().get("bounce"), faulty.by_label().get("bounce")
+        if h is not None and f is not None:
+            rises.append(f.energy_pct - h.energy_pct)
+    rises = np.array(rises)
+    assert rises.size >= 6
+    assert np.mean(rises > 0) >= 0.8
+    assert 0.1 < np.median(rises) < 3.0
