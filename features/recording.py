@@ -191,7 +191,8 @@ def _uniform(
         warnings.append(
             f"sampling jitter up to {100 * deviation[worst]:.2f} %: resampled onto a uniform grid"
         )
-    return acc, 1.0 / dt
+    # The time column carries ~12 significant digits: so does the rate derived from it.
+    return acc, float(f"{1.0 / dt:.9g}")
 
 
 def _magnitude_warning(acc: np.ndarray) -> str | None:

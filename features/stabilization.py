@@ -34,6 +34,7 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
+from features.io import atomic_path
 from features.preprocess import Band, BodyGeometry, Criteria
 from features.ssi import SsiResult
 
@@ -474,21 +475,26 @@ def _plot_band(ax, view: BandView) -> None:
         label="stable",
     )
     for k, mode in enumerate(st.modes):
-        ax.axvline(mode.f_hz, color="tab:red", lw=1.0)
+        ax.axvline(mode.f_hz, color="tab:red", lw=1.0, label="selected mode" if k == 0 else None)
+    if st.modes:
+        # Close modes would overprint labels at their lines: list them in a box instead.
+        listing = "\n".join(f"{m.f_hz:.2f} Hz, \u03b6 {m.zeta:.2f}" for m in st.modes)
         ax.text(
-            mode.f_hz,
-            1.01 + 0.07 * (k % 2),
-            f"{mode.f_hz:.2f} Hz, \u03b6 {mode.zeta:.2f}",
-            transform=ax.get_xaxis_transform(),
-            ha="center",
-            va="bottom",
+            0.02,
+            0.98,
+            "selected:\n" + listing,
+            transform=ax.transAxes,
+            ha="left",
+            va="top",
             fontsize=7,
+            color="tab:red",
+            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"},
         )
     ax.axvspan(st.band.f_lo_hz, st.band.f_hi_hz, color="tab:green", alpha=0.05)
     ax.set_xlim(0, f_psd[in_view].max())
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("model order (-)")
-    ax.set_title(f"{st.band.name} band, {view.fs_hz:g} Hz", pad=40)
+    ax.set_title(f"{st.band.name} band, {view.fs_hz:g} Hz")
     ax.legend(loc="lower right", fontsize=7)
 
 
@@ -524,6 +530,7 @@ def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
         _plot_band(ax, view)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
     return path
