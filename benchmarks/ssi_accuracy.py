@@ -13,6 +13,7 @@ input output-only SSI assumes. The difference between the two runs is the bias
 that a real road's coloured input causes (see README, "SSI accuracy").
 
     python benchmarks/ssi_accuracy.py [--seeds 20] [--durations 120 60 30] [--inputs road]
+        [--speed-kmh 40]
 """
 
 from __future__ import annotations
@@ -33,13 +34,14 @@ LABELS = ("bounce", "pitch", "roll", "wheel_fl", "wheel_fr", "wheel_rl", "wheel_
 FS = 200.0
 
 
-def independent_inputs_drive(seed: int, duration_s: float) -> np.ndarray:
+def independent_inputs_drive(seed: int, duration_s: float, speed_kmh: float) -> np.ndarray:
     """Body accelerations under four independent white road velocities (1 % noise)."""
     params = presets.paper()
     n = round(duration_s * FS)
     f = np.fft.rfftfreq(n, 1 / FS)
     h = frequency_response(discretise(state_space(params, inputs="road_disp"), 1 / FS), f)
-    amp = np.abs(track_weights(RoadSpec(), n, FS, params.wheelbase_m, 1.4)[:, 0, 0])
+    road = RoadSpec(speed_kmh=speed_kmh)
+    amp = np.abs(track_weights(road, n, FS, params.wheelbase_m, 1.4)[:, 0, 0])
     rng = np.random.default_rng(seed)
     spectra = amp[None] * unit_phasors(rng, (4, f.size))
     acc = np.fft.irfft(np.einsum("fpm,mf->pf", h, spectra), n=n).T
@@ -52,9 +54,10 @@ def main() -> None:
     parser.add_argument("--durations", type=float, nargs="+", default=[120.0, 60.0, 30.0])
     parser.add_argument("--inputs", choices=("road", "independent"), default="road")
     parser.add_argument("--method", choices=("cov", "data"), default="cov")
+    parser.add_argument("--speed-kmh", type=float, default=40.0)
     args = parser.parse_args()
     ref = modes_by_label(presets.paper())
-    setup = f"{args.inputs} inputs, 40 km/h, class B, 200 Hz, 1 % noise"
+    setup = f"{args.inputs} inputs, {args.speed_kmh:g} km/h, class B, 200 Hz, 1 % noise"
     print(f"SSI-{args.method}, paper preset, {setup}")
     print("errors: median absolute (signed) relative error vs the model's damped poles")
     for duration in args.durations:
@@ -62,10 +65,14 @@ def main() -> None:
         for seed in range(args.seeds):
             if args.inputs == "road":
                 acc = simulate_drive(
-                    presets.paper(), duration_s=duration, noise=0.01, seed=seed
+                    presets.paper(),
+                    speed_kmh=args.speed_kmh,
+                    duration_s=duration,
+                    noise=0.01,
+                    seed=seed,
                 ).acc
             else:
-                acc = independent_inputs_drive(seed, duration)
+                acc = independent_inputs_drive(seed, duration, args.speed_kmh)
             for label, mode in analyse(acc, FS, method=args.method).by_label().items():
                 r = ref[label]
                 shape = np.array(list(r.shape.values()))
