@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from features.preprocess import BodyGeometry
-from features.stabilization import wheel_scores
+from features.stabilization import rigid_body_shares, wheel_scores
 
 __all__ = [
     "BODY_LABELS",
@@ -39,17 +39,12 @@ __all__ = [
     "WHEEL_LABELS",
     "BodyGeometry",
     "Labelling",
-    "body_shares",
     "label_modes",
 ]
 
 BODY_LABELS = ("bounce", "pitch", "roll")
 WHEEL_LABELS = ("wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
 LABELS = BODY_LABELS + WHEEL_LABELS
-BODY_PATTERNS = 0.5 * np.array(
-    [[1, 1, 1, 1], [1, 1, -1, -1], [1, -1, 1, -1], [1, -1, -1, 1]], dtype=float
-)
-"""Orthonormal corner patterns: heave, pitch, roll, warp (rows; fl, fr, rl, rr)."""
 MIN_BODY_SHARE = 0.4
 MIN_WHEEL_MAC = 0.3
 
@@ -72,19 +67,6 @@ class Labelling:
     mode_of: dict[str, int]
     purity: dict[str, float]
     merged: frozenset[str]
-
-    def label_of(self, index: int) -> str | None:
-        """The (first) label of mode ``index``, or None when it has none."""
-        for label in LABELS:
-            if self.mode_of.get(label) == index:
-                return label
-        return None
-
-
-def body_shares(shape: np.ndarray) -> np.ndarray:
-    """Shares of heave, pitch, roll and warp in a corner shape (sum 1) (-)."""
-    proj = np.abs(BODY_PATTERNS @ np.asarray(shape)) ** 2
-    return proj / proj.sum()
 
 
 def _pair(score: np.ndarray, minimum: float) -> list[tuple[int, int, float]]:
@@ -122,7 +104,7 @@ def label_modes(
     purity: dict[str, float] = {}
     body = [k for k, band in enumerate(bands) if band == "body"]
     if body:
-        shares = np.array([body_shares(shapes[k])[:3] for k in body])
+        shares = rigid_body_shares(np.array([shapes[k] for k in body]))[:, :3]
         for r, c, s in _pair(shares, MIN_BODY_SHARE):
             mode_of[BODY_LABELS[c]], purity[BODY_LABELS[c]] = body[r], s
     wheel = [k for k, band in enumerate(bands) if band == "wheel"]

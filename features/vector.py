@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from features.analysis import Analysis
+from features.analysis import Analysis, analyse
 from features.labels import LABELS
 from features.recording import CHANNELS
 
@@ -100,6 +100,4 @@ def extract_features(acc: np.ndarray, fs_hz: float, method: str = "cov") -> np.n
     method : {"cov", "data"}
         SSI variant.
     """
-    from features.analysis import analyse
-
     return feature_vector(analyse(acc, fs_hz, method=method))

@@ -36,7 +36,7 @@ import json
 import os
 import zipfile
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -186,8 +186,6 @@ def _local_results(
         return
     with ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads) as pool:
         futures = {pool.submit(run_shard, config, a, b): (a, b) for a, b in shards}
-        from concurrent.futures import as_completed
-
         for future in as_completed(futures):
             yield futures[future], future.result()
 
@@ -196,7 +194,8 @@ def _dask_results(
     config: DatasetConfig, scheduler: str | None, workers: int
 ) -> Iterator[tuple[tuple[int, int], dict[str, np.ndarray]]]:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
     except ImportError:
         raise ParameterError(
             "--backend dask needs Dask distributed: pip install 'dask[distributed]'"
@@ -209,7 +208,7 @@ def _dask_results(
     with client:
         client.run(_pin_blas_threads)
         futures = {client.submit(run_shard, config, a, b, pure=False): (a, b) for a, b in shards}
-        for future in as_completed(futures):
+        for future in dask_completed(futures):
             yield futures[future], future.result()
 
 

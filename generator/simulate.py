@@ -42,7 +42,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from generator.model import StateSpace, state_space
-from generator.params import CORNERS, ParameterError, VehicleParams
+from generator.params import ParameterError, VehicleParams
 from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights, unit_phasors
 
 
@@ -231,11 +231,6 @@ class Drive:
     def time_s(self) -> np.ndarray:
         """Sample times from 0 (s)."""
         return np.arange(self.acc.shape[0]) / self.fs_hz
-
-    @property
-    def channels(self) -> tuple[str, ...]:
-        """Channel names of :attr:`acc`."""
-        return CORNERS
 
 
 _CHUNK = 32  # drives per vectorised block: bounds memory at 60 s / 200 Hz to ~30 MB

@@ -1,14 +1,12 @@
 """The thresholded-SSI baseline: the paper's way, with no learning beyond thresholds.
 
 1. Reference: on healthy training drives, the median and the robust scatter
-   (1.4826 x median absolute deviation) of each monitored SSI parameter: the four
-   wheel-hop frequencies and the body modes' frequency, damping ratio and modal
-   energy.
+   (1.4826 x median absolute deviation) of the four wheel-hop frequencies.
 2. Deviation: per corner, the wheel-hop frequency drop below its reference in
    units of its healthy scatter, ``z_c = (ref_c - f_c) / scatter_c`` (a mode not
-   found gives no evidence, ``z_c = 0``). The body modes' shifts are reported
-   (``body_deviation``) but do not vote: they move ~0.1 % per 10 % deflation,
-   far inside their scatter (see docs), and cannot say which tyre.
+   found gives no evidence, ``z_c = 0``). The body modes do not vote: they move
+   ~0.1 % per 10 % deflation, far inside their scatter
+   (docs/paper-reproduction.md), and cannot say which tyre.
 3. Decision: a fault when ``max_c z_c`` exceeds the threshold chosen on the
    training split (the value of a grid that maximises the training macro-F1); the
    wheel is the corner with the largest ``z_c``.
@@ -32,9 +30,6 @@ from generator.scenario import FAULT_CLASSES
 from models.classifier import split_targets
 
 WHEEL_F = tuple(f"wheel_{c}.f_hz" for c in CORNERS)
-BODY = tuple(
-    f"{m}.{q}" for m in ("bounce", "pitch", "roll") for q in ("f_hz", "zeta", "energy_pct")
-)
 _THRESHOLDS = np.round(np.arange(0.5, 8.01, 0.1), 2)
 
 
@@ -44,9 +39,9 @@ class ThresholdBaseline:
     Attributes
     ----------
     reference_ : dict of str to float
-        Healthy median of every monitored feature.
+        Healthy median of each wheel-hop frequency (Hz).
     scatter_ : dict of str to float
-        Healthy robust standard deviation of every monitored feature.
+        Healthy robust standard deviation of each wheel-hop frequency (Hz).
     threshold_ : float
         Decision threshold on the largest per-corner z-score (-).
     calibration_ : (float, float)
@@ -67,14 +62,6 @@ class ThresholdBaseline:
         with np.errstate(invalid="ignore"):
             return np.nan_to_num((ref - f) / scatter, nan=0.0)
 
-    def body_deviation(self, X: np.ndarray) -> np.ndarray:
-        """Body-mode parameter shifts in units of their healthy scatter (N, 9)."""
-        x = self._columns(X, BODY)
-        ref = np.array([self.reference_[n] for n in BODY])
-        scatter = np.array([self.scatter_[n] for n in BODY])
-        with np.errstate(invalid="ignore"):
-            return np.nan_to_num((x - ref) / scatter, nan=0.0)
-
     def _decide(self, z: np.ndarray, threshold: float) -> np.ndarray:
         return np.where(z.max(axis=1) > threshold, np.argmax(z, axis=1) + 1, 0)
 
@@ -88,7 +75,7 @@ class ThresholdBaseline:
         if len(healthy) < 5:
             raise ValueError("the baseline needs at least 5 healthy training drives")
         self.reference_, self.scatter_ = {}, {}
-        for name in WHEEL_F + BODY:
+        for name in WHEEL_F:
             col = healthy[:, schema.index(name)]
             col = col[np.isfinite(col)]
             if col.size == 0:  # never found on healthy drives: no reference, no evidence

@@ -23,7 +23,7 @@ from scipy.signal import resample_poly
 
 from features.analysis import analyse
 from features.errors import FeaturesError
-from features.recording import CHANNELS, MIN_DURATION_S, Recording, read_recording
+from features.recording import CHANNELS, Recording, read_recording
 from features.vector import SCHEMA, feature_vector
 from generator.scenario import FAULT_CLASSES
 
@@ -146,6 +146,3 @@ def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
                         f"  energy {m['energy_pct']:6.2f} %  shape {shape}"
                     )
     return 1 if any(r["error"] for r in results) else 0
-
-
-__all__ = ["MIN_DURATION_S", "diagnose", "diagnose_files"]
