@@ -5,7 +5,9 @@ For every seed and record length a drive is simulated (ISO 8608 class B road,
 :func:`features.analysis.analyse`, the pipeline the models use: a mode is
 *found* when a mode with its label is identified. Frequencies and damping ratios
 are compared with the model's damped poles (``f_hz = |lambda| / 2 pi``,
-:func:`generator.modal_analysis`), body-mode shapes by MAC.
+:func:`generator.modal_analysis`), body-mode shapes by MAC. The rows
+``front_axle`` and ``rear_axle`` are the single-channel SSI modes of the axle
+forces (:mod:`features.axle`), compared with the front and rear wheel-hop poles.
 
 ``--inputs independent`` replaces the road by four independent white road
 velocities (same level, no left/right coherence, no front/rear delay): the
@@ -31,6 +33,9 @@ from generator.road import track_weights, unit_phasors
 from generator.simulate import discretise, frequency_response
 
 LABELS = ("bounce", "pitch", "roll", "wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
+AXLES = {"front_axle": "wheel_fl", "rear_axle": "wheel_rl"}
+"""Single-channel axle-force modes (:mod:`features.axle`) and the model pole they track
+(the healthy car's pairs are degenerate; the shape column stays empty)."""
 FS = 200.0
 
 
@@ -61,7 +66,7 @@ def main() -> None:
     print(f"SSI-{args.method}, paper preset, {setup}")
     print("errors: median absolute (signed) relative error vs the model's damped poles")
     for duration in args.durations:
-        rows = {label: [] for label in LABELS}
+        rows = {label: [] for label in (*LABELS, *AXLES)}
         for seed in range(args.seeds):
             if args.inputs == "road":
                 acc = simulate_drive(
@@ -73,22 +78,30 @@ def main() -> None:
                 ).acc
             else:
                 acc = independent_inputs_drive(seed, duration, args.speed_kmh)
-            for label, mode in analyse(acc, FS, method=args.method).by_label().items():
+            analysis = analyse(acc, FS, method=args.method)
+            for label, mode in analysis.by_label().items():
                 r = ref[label]
                 shape = np.array(list(r.shape.values()))
                 rows[label].append(
                     (mode.f_hz / r.f_hz - 1, mode.zeta / r.zeta - 1, mac(mode.shape, shape))
                 )
+            for name, mode in (
+                ("front_axle", analysis.axle.front),
+                ("rear_axle", analysis.axle.rear),
+            ):
+                if mode is not None:
+                    r = ref[AXLES[name]]
+                    rows[name].append((mode.f_hz / r.f_hz - 1, mode.zeta / r.zeta - 1, np.nan))
         print(f"\n{duration:g} s records, {args.seeds} drives")
-        print(f"{'mode':9s} {'found':>6s} {'freq error':>18s} {'damping error':>18s} {'MAC':>6s}")
-        for label in LABELS:
+        print(f"{'mode':10s} {'found':>6s} {'freq error':>18s} {'damping error':>18s} {'MAC':>6s}")
+        for label in rows:
             v = np.array(rows[label])
             if v.size == 0:
-                print(f"{label:9s} {0:6.0%}")
+                print(f"{label:10s} {0:6.0%}")
                 continue
             df, dz = v[:, 0] * 100, v[:, 1] * 100
             print(
-                f"{label:9s} {len(v) / args.seeds:6.0%} "
+                f"{label:10s} {len(v) / args.seeds:6.0%} "
                 f"{np.median(np.abs(df)):7.2f}% ({np.median(df):+6.2f}%) "
                 f"{np.median(np.abs(dz)):7.1f}% ({np.median(dz):+6.1f}%) {np.median(v[:, 2]):6.3f}"
             )

@@ -80,6 +80,17 @@ def _print_table(analysis: Analysis) -> None:
     print(f"{'residual':10s} {'':5s} {'':8s} {'':7s} {analysis.residual_pct:9.2f}")
     if any(m.merged for m in analysis.modes):
         print("* one identified mode for both wheels of an axle (near-degenerate pair)")
+    axle = analysis.axle
+    if axle is not None:
+        hop = " ".join(
+            f"{name} {'-' if m is None else f'{m.f_hz:.3f} Hz, zeta {m.zeta:.3f}'};"
+            for name, m in (("front", axle.front), ("rear", axle.rear))
+        )
+        print(
+            f"axle forces (wheel band): wheel hop {hop} front/rear balance "
+            f"{axle.balance_db:+.2f} dB, side correlation front {axle.front_side:+.3f} "
+            f"rear {axle.rear_side:+.3f}"
+        )
 
 
 def _ssi(args) -> int:
@@ -99,6 +110,7 @@ def _ssi(args) -> int:
             "method": args.method,
             "modes": [mode.to_dict() for mode in analysis.modes],
             "energy_residual_pct": analysis.residual_pct,
+            "axle": None if analysis.axle is None else analysis.axle.to_dict(),
         }
         print(json.dumps(payload, indent=2))
     else:

@@ -1,7 +1,8 @@
 """From a recording to labelled modes with energies: what the CLI and the models use.
 
 :func:`analyse` runs :func:`features.identify.identify`, names the modes
-(:mod:`features.labels`) and computes their modal energy (:mod:`features.energy`).
+(:mod:`features.labels`), computes their modal energy (:mod:`features.energy`)
+and the axle-force statistics of the wheel band (:mod:`features.axle`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from features.axle import AxleSummary, axle_summary
 from features.energy import cluster_variance, energy_shares
 from features.identify import Identification, identify
 from features.labels import BodyGeometry, label_modes
@@ -78,12 +80,16 @@ class Analysis:
         RMS of each detrended channel (m/s^2).
     identification : Identification
         The SSI results behind the modes (for plots).
+    axle : AxleSummary or None
+        Axle-force statistics and per-axle wheel-hop modes of the wheel band
+        (:mod:`features.axle`); None without a wheel-space band of four channels.
     """
 
     modes: tuple[IdentifiedMode, ...]
     residual_pct: float
     rms: np.ndarray
     identification: Identification
+    axle: AxleSummary | None = None
 
     def by_label(self) -> dict[str, IdentifiedMode]:
         """Labelled modes by label."""
@@ -153,9 +159,11 @@ def analyse(
                 )
             )
     modes.sort(key=lambda m: (m.f_hz, m.label or ""))
+    wheel = next((b for b in ident.bands if b.band.wheel_space and b.data.shape[1] == 4), None)
     return Analysis(
         modes=tuple(modes),
         residual_pct=residual,
         rms=np.sqrt(np.mean(detrended**2, axis=0)),
         identification=ident,
+        axle=None if wheel is None else axle_summary(wheel.data, wheel.fs_hz, method, geometry),
     )

@@ -149,6 +149,20 @@ class BodyGeometry:
         """``P`` (4 x 3): the corner accelerations of wheel-space coordinates, ``W P = I``."""
         return self.corner_matrix() / (self._arm_scale() * self._inertia())[None, :]
 
+    def to_axle_space(self) -> np.ndarray:
+        """``X`` (3 x 4): corner accelerations to the axle forces ``(F_front, F_rear, M_roll / h)``.
+
+        From the body's equations of motion ``M_b G^+ y = (F, M_pitch, M_roll)``:
+        ``F_front = (l_r F - M_pitch) / l``, ``F_rear = (l_f F + M_pitch) / l``
+        (``l = l_f + l_r``; each the sum of that axle's two suspension forces, N)
+        and the roll moment divided by the mean half track (N). See
+        :mod:`features.axle`.
+        """
+        lf, lr = self.cg_to_front_m, self.cg_to_rear_m
+        h = 0.5 * (self.half_track_front_m + self.half_track_rear_m)
+        split = np.array([[lr, -1.0, 0.0], [lf, 1.0, 0.0], [0.0, 0.0, (lf + lr) / h]]) / (lf + lr)
+        return split @ (self._inertia()[:, None] * np.linalg.pinv(self.corner_matrix()))
+
     def wheel_vertices(self) -> np.ndarray:
         """The wheel templates in wheel space (4 x 3, rows fl ... rr): ``S G[i]``."""
         return self.corner_matrix() * self._arm_scale()[None, :]

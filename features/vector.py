@@ -18,9 +18,24 @@ name            meaning                                               unit
 
 named ``<label>.<quantity>`` (``wheel_fl.f_hz``), then five record-level values:
 ``rms_fl ... rms_rr`` (RMS of each detrended channel, m/s^2) and
-``energy_residual_pct`` (energy in no identified mode, %). A mode that was not
-found has ``found = 0`` and NaN in its other seven values: consumers impute
-(the models use the training mean) and keep the mask as an input.
+``energy_residual_pct`` (energy in no identified mode, %), then nine axle
+values of the wheel band (:mod:`features.axle`):
+
+=========================  ==========================================  =====
+``axle.balance_db``        10 log10 of the front/rear axle-force ratio  dB
+                           of variances
+``axle.front_side``        correlation of front-axle force and roll     -
+``axle.rear_side``         correlation of rear-axle force and roll      -
+``front_axle.found``       1 if the front-axle force has a wheel-hop    -
+                           mode, else 0
+``front_axle.f_hz``        its frequency                                Hz
+``front_axle.zeta``        its damping ratio                            -
+``rear_axle.*``            the same for the rear axle
+=========================  ==========================================  =====
+
+A mode that was not found has ``found = 0`` and NaN in its other values:
+consumers impute (the models use the training mean) and keep the mask as an
+input. Version ``ssi-modes/2`` appended the axle values to ``ssi-modes/1``.
 
 :data:`SCHEMA` (version + names) is stored with every dataset and checkpoint;
 a model refuses features of another schema.
@@ -38,6 +53,12 @@ from features.recording import CHANNELS
 
 PER_MODE = ("found", "f_hz", "zeta", *(f"shape_{c}" for c in CHANNELS), "energy_pct")
 RECORD_LEVEL = (*(f"rms_{c}" for c in CHANNELS), "energy_residual_pct")
+AXLE = (
+    "axle.balance_db",
+    "axle.front_side",
+    "axle.rear_side",
+    *(f"{axle}_axle.{q}" for axle in ("front", "rear") for q in ("found", "f_hz", "zeta")),
+)
 
 
 @dataclass(frozen=True)
@@ -62,8 +83,8 @@ class FeatureSchema:
 
 
 SCHEMA = FeatureSchema(
-    version="ssi-modes/1",
-    names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE) + RECORD_LEVEL,
+    version="ssi-modes/2",
+    names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE) + RECORD_LEVEL + AXLE,
 )
 
 
@@ -85,6 +106,14 @@ def feature_vector(analysis: Analysis) -> np.ndarray:
     tail = len(LABELS) * len(PER_MODE)
     out[tail : tail + 4] = analysis.rms
     out[tail + 4] = analysis.residual_pct
+    axle = analysis.axle
+    if axle is not None:
+        out[tail + 5 : tail + 8] = [axle.balance_db, axle.front_side, axle.rear_side]
+        for k, mode in enumerate((axle.front, axle.rear)):
+            base = tail + 8 + 3 * k
+            out[base] = 0.0 if mode is None else 1.0
+            if mode is not None:
+                out[base + 1 : base + 3] = [mode.f_hz, mode.zeta]
     return out
 
 

@@ -144,6 +144,30 @@ def test_deflated_wheel_lowers_its_hop_frequency_in_the_features(wheel):
     assert np.nanmedian(faulty) < 0.95 * np.nanmedian(healthy)
 
 
+@pytest.mark.parametrize("wheel", ["fl", "fr", "rl", "rr"])
+@pytest.mark.parametrize("speed_kmh", [40.0, 100.0])
+def test_deflated_wheel_shows_at_its_corner_in_the_axle_features(wheel, speed_kmh):
+    # Noise off, class B, 40 % deflation: the labelled wheel's axle passes less road
+    # force (balance down for a front, up for a rear wheel; paper car about 0.7 dB)
+    # and the deflated side less than the other (side correlation of that axle
+    # down for a left, up for a right wheel; about 0.13), at low and high speed.
+    # Thresholds at half the model effect, against a scatter of 0.03 dB and 0.013
+    # over 60 s drives of one car.
+    env = TyreFaultEnv(duration_s=60.0, observation="features")
+    pins = {"speed_kmh": speed_kmh, "road_class": "B", "noise": 0.0, "payload_kg": 0.0}
+    names = ("axle.balance_db", f"axle.{'front' if wheel[0] == 'f' else 'rear'}_side")
+    columns = [SCHEMA.index(name) for name in names]
+    shift = []
+    for seed in range(3):
+        h, _ = env.reset(seed=seed, options={**pins, "wheel": "none"})
+        f, _ = env.reset(seed=seed, options={**pins, "wheel": wheel, "deflation_pct": 40.0})
+        shift.append(f[columns] - h[columns])
+    balance, side = np.median(shift, axis=0)
+    axle_sign, side_sign = (-1 if wheel[0] == "f" else 1), (-1 if wheel[1] == "l" else 1)
+    assert axle_sign * balance > 0.35
+    assert side_sign * side > 0.06
+
+
 def test_online_episode_leaks_and_rewards_a_timely_declaration():
     env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=6)
     pins = {"wheel": "rl", "leak_start_s": 0.0, "leak_rate_pct_per_min": 120.0}

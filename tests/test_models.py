@@ -16,7 +16,7 @@ from models.classifier import TyreFaultClassifier
 from models.metrics import scores
 
 
-def _synthetic(n=600, seed=0):
+def _synthetic(n=1000, seed=0):
     """Features with a planted signal: the faulty wheel's hop frequency drops."""
     rng = np.random.default_rng(seed)
     x = rng.normal(0.0, 1.0, (n, len(SCHEMA.names)))

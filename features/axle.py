@@ -1,0 +1,163 @@
+"""Axle forces in the wheel-hop band: where a deflated tyre shows at any speed.
+
+Far above the body modes the body is a rigid mass, so its four corner
+accelerations give, through its equations of motion, the total suspension force
+of each axle and the roll moment (:meth:`BodyGeometry.to_axle_space`):
+
+* ``F_front = F_fl + F_fr`` and ``F_rear = F_rl + F_rr`` (N), each driven by its
+  own axle's wheels only (the body moves about 3 % as much as a hopping wheel
+  at 11 Hz, so the coupling through the body is small);
+* ``M_roll / h = (F_fl - F_fr) + (F_rl - F_rr)`` (N), both axles together: the
+  warp pattern that would separate them carries no rigid-body motion.
+
+Why the axle forces and not the four corners: the rear wheels ride on the
+front wheels' road ``tau = wheelbase / speed`` later (0.11 s at 90 km/h, inside
+the 0.15 s the wheel-hop correlations last). Every corner channel mixes front
+and rear responses, so its correlation function holds the rear response to the
+road the front wheels met ``tau`` earlier: a term that is not a free decay and
+that output-only SSI cannot fit (on 600 s drives at 90 km/h the corner-space
+wheel band loses the front wheel hop altogether). Each axle force sees one
+axle only, driven by a white road velocity with no delayed copy, so its
+correlation function is the free decay SSI assumes, at every speed.
+
+Quantities, all from the wheel band's pre-processed signal (4-40 Hz):
+
+``balance_db``
+    ``10 log10(var F_front / var F_rear)`` (dB). Both axles roll over the same
+    road, and a tyre passes a road force proportional to its vertical stiffness,
+    so a deflated tyre lowers its axle's force: the balance falls for a front
+    and rises for a rear deflation (about -0.35 dB and +0.4 dB at 20 % on the
+    ``paper`` car, against a scatter of 0.03 dB over 60 s drives of one car).
+``front_side``, ``rear_side``
+    Correlation coefficients of ``F_front`` and ``F_rear`` with ``M_roll`` (-).
+    For a left/right symmetric axle the sum and difference of the two tracks'
+    road velocities are uncorrelated, so the coefficient is 0 whatever the
+    road's left/right coherence; a deflated left tyre passes less force on the
+    left and makes it negative (right: positive), with the other axle's roll
+    content uncorrelated to it (-0.06 / +0.06 at 20 %, scatter 0.013).
+``front``, ``rear``
+    The axle's wheel-hop mode from single-channel SSI of its force
+    (:data:`AXLE_BAND`): frequency and damping ratio. A healthy axle's two
+    wheels share one pole; a deflated wheel's mode (15 % lower at 40 %) lies
+    within the half-power bandwidth of its partner's (``2 zeta f`` of about
+    5 Hz), so the axle shows one pole between the two, pulled down.
+
+These are second-order statistics of the same band signal SSI-cov factorises
+(``R_0`` and the correlation functions in axle coordinates), computed in the
+same pass; they travel in the feature vector (:mod:`features.vector`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from features.preprocess import WHEEL, BodyGeometry, Criteria
+from features.ssi import run_ssi
+from features.stabilization import Mode, stabilize
+
+AXLE_BAND = replace(
+    WHEEL,
+    name="axle",
+    orders=tuple(range(2, 23, 2)),
+    n_modes=1,
+    criteria=Criteria(cluster_distance=0.05),
+    grouping="cluster",
+    wheel_space=False,
+)
+"""Settings of the single-channel SSI of an axle force: the wheel band's pre-processing,
+window and 24 block rows, orders 2-22 (a single channel allows ``(i - 1)`` states), one
+mode per axle: the best-supported cluster of poles within 5 % in frequency (the two
+wheels' poles of a deflated axle wander between their frequencies from order to
+order)."""
+
+
+@dataclass(frozen=True)
+class AxleSummary:
+    """Second-order statistics and wheel-hop modes of the two axle forces.
+
+    Attributes
+    ----------
+    balance_db : float
+        ``10 log10(var F_front / var F_rear)`` (dB).
+    front_side, rear_side : float
+        Correlation of each axle force with the roll moment (-); negative when the
+        left tyre passes less force than the right.
+    front, rear : Mode or None
+        Wheel-hop mode of each axle force (one channel), None if SSI found none.
+    """
+
+    balance_db: float
+    front_side: float
+    rear_side: float
+    front: Mode | None
+    rear: Mode | None
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON view: the three statistics and each axle's ``f_hz`` and ``zeta`` (null if none)."""
+        out: dict[str, object] = {
+            "balance_db": self.balance_db,
+            "front_side": self.front_side,
+            "rear_side": self.rear_side,
+        }
+        for name, mode in (("front", self.front), ("rear", self.rear)):
+            out[name] = None if mode is None else {"f_hz": mode.f_hz, "zeta": mode.zeta}
+        return out
+
+
+def axle_forces(y: np.ndarray, geometry: BodyGeometry | None = None) -> np.ndarray:
+    """Axle forces ``(F_front, F_rear, M_roll / h)`` of corner accelerations.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n, 4)
+        Body-corner accelerations at fl, fr, rl, rr (m/s^2), band-limited to where
+        the body is mass-controlled (the wheel band).
+    geometry : BodyGeometry, optional
+        Body inertia and geometry (the paper's car by default).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Forces (N).
+    """
+    return np.asarray(y, dtype=float) @ (geometry or BodyGeometry()).to_axle_space().T
+
+
+def axle_summary(
+    y: np.ndarray, fs_hz: float, method: str = "cov", geometry: BodyGeometry | None = None
+) -> AxleSummary:
+    """Axle statistics and per-axle wheel-hop modes of a wheel-band signal.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n, 4)
+        Corner accelerations after the wheel band's pre-processing (m/s^2), as in
+        :attr:`features.identify.BandIdentification.data`.
+    fs_hz : float
+        Sample rate of ``y`` (Hz).
+    method : {"cov", "data"}
+        SSI variant for the per-axle modes.
+    geometry : BodyGeometry, optional
+        Body inertia and geometry (the paper's car by default).
+
+    Returns
+    -------
+    AxleSummary
+    """
+    forces = axle_forces(y, geometry)
+    cov = np.cov(forces, rowvar=False)
+    sd = np.sqrt(np.diag(cov))
+    modes = []
+    for k in (0, 1):
+        ssi = run_ssi(forces[:, k : k + 1], fs_hz, method, AXLE_BAND.block_rows(), AXLE_BAND.orders)
+        found = stabilize(ssi, AXLE_BAND).modes
+        modes.append(found[0] if found else None)
+    return AxleSummary(
+        balance_db=float(10.0 * np.log10(cov[0, 0] / cov[1, 1])),
+        front_side=float(cov[0, 2] / (sd[0] * sd[2])),
+        rear_side=float(cov[1, 2] / (sd[1] * sd[2])),
+        front=modes[0],
+        rear=modes[1],
+    )
