@@ -6,9 +6,13 @@ import statistics
 import time
 from collections.abc import Callable
 
+import numpy  # noqa: F401  (loads numpy's BLAS, so that the limit below reaches it)
+import scipy.linalg  # noqa: F401  (and scipy's, a separate OpenBLAS)
 from threadpoolctl import threadpool_limits
 
-# One thread for BLAS/OpenMP, whatever was imported first: the targets are per core.
+# One thread for BLAS/OpenMP: the targets are per core. threadpoolctl limits only the
+# libraries already loaded, hence the imports above; left at two threads, OpenBLAS
+# wakes its second thread for every small matrix and SSI takes 2-3x as long.
 threadpool_limits(1)
 
 

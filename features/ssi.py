@@ -36,7 +36,7 @@ eigenvalue, and the forward innovation model (Kalman gain) follows from
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -224,10 +224,14 @@ def _poles_and_shapes(
     mu, psi, lam, f_hz = mu[order], psi[:, order], lam[order], f_hz[order]
     with np.errstate(invalid="ignore", divide="ignore"):
         zeta = np.where(np.isfinite(lam), -lam.real / np.abs(lam), 1.0)
+    return mu.astype(complex), psi.astype(complex), lam, f_hz, zeta, _shapes(c, psi)
+
+
+def _shapes(c: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """Mode shapes ``C psi``, each column scaled so that its largest-modulus entry is 1."""
     phi = c @ psi
     peak = phi[np.argmax(np.abs(phi), axis=0), np.arange(phi.shape[1])]
-    shapes = phi / np.where(peak == 0, 1.0, peak)
-    return mu.astype(complex), psi.astype(complex), lam, f_hz, zeta, shapes
+    return phi / np.where(peak == 0, 1.0, peak)
 
 
 def _model(order: int, a: np.ndarray, c: np.ndarray, g: np.ndarray, fs_hz: float) -> SsiModel:
@@ -433,7 +437,9 @@ def map_outputs(result: SsiResult, p: np.ndarray) -> SsiResult:
     -------
     SsiResult
     """
-    models = tuple(_model(m.order, m.A, p @ m.C, m.G @ p.T, result.fs_hz) for m in result.models)
+    models = tuple(
+        replace(m, C=p @ m.C, G=m.G @ p.T, shapes=_shapes(p @ m.C, m.psi)) for m in result.models
+    )
     return SsiResult(
         result.method,
         result.fs_hz,
