@@ -12,7 +12,7 @@ from features.analysis import Analysis, analyse
 from features.cli_support import ArgumentParser, UsageError, run_main
 from features.errors import FeaturesError
 from features.plots import plot_mode_shapes
-from features.recording import read_recording
+from features.recording import CHANNELS, read_recording
 from features.ssi import METHODS
 from features.stabilization import plot_stabilization
 
@@ -91,6 +91,10 @@ def _print_table(analysis: Analysis) -> None:
             f"{axle.balance_db:+.2f} dB, side correlation front {axle.front_side:+.3f} "
             f"rear {axle.rear_side:+.3f}"
         )
+    gains = analysis.identification.gains
+    if gains is not None:
+        values = " ".join(f"{c} {g:.3f}" for c, g in zip(CHANNELS, gains, strict=True))
+        print(f"relative sensor gains (divided out): {values}")
 
 
 def _ssi(args) -> int:
@@ -103,6 +107,7 @@ def _ssi(args) -> int:
         plot_mode_shapes(
             body, folder / "mode_shapes.png", title=f"Body modes of {recording.source}"
         )
+    gains = analysis.identification.gains
     if args.json:
         payload = {
             "fs": recording.fs_hz,
@@ -111,6 +116,7 @@ def _ssi(args) -> int:
             "modes": [mode.to_dict() for mode in analysis.modes],
             "energy_residual_pct": analysis.residual_pct,
             "axle": None if analysis.axle is None else analysis.axle.to_dict(),
+            "gains": None if gains is None else dict(zip(CHANNELS, map(float, gains), strict=True)),
         }
         print(json.dumps(payload, indent=2))
     else:

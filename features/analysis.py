@@ -77,7 +77,8 @@ class Analysis:
     residual_pct : float
         Energy not carried by any identified mode (%).
     rms : ndarray, shape (4,)
-        RMS of each detrended channel (m/s^2).
+        RMS of each detrended channel, after dividing out the relative sensor
+        gains when they were estimated (m/s^2).
     identification : Identification
         The SSI results behind the modes (for plots).
     axle : AxleSummary or None
@@ -110,6 +111,7 @@ def analyse(
     method: str = "cov",
     bands: Sequence[Band] = DEFAULT_BANDS,
     geometry: BodyGeometry | None = None,
+    self_calibrate: bool = True,
 ) -> Analysis:
     """Identify, label and weigh the modes of a four-corner acceleration record.
 
@@ -125,13 +127,20 @@ def analyse(
         Bands identified separately (body and wheel-hop by default).
     geometry : BodyGeometry, optional
         Vehicle geometry for the wheel-hop templates.
+    self_calibrate : bool
+        Divide out the sensors' relative gains estimated from the rigid-body
+        constraint (:func:`features.identify.identify`).
 
     Returns
     -------
     Analysis
     """
-    ident = identify(acc, fs_hz, method=method, bands=bands, geometry=geometry)
+    ident = identify(
+        acc, fs_hz, method=method, bands=bands, geometry=geometry, self_calibrate=self_calibrate
+    )
     detrended = remove_trend(np.asarray(acc, dtype=float))
+    if ident.gains is not None:
+        detrended = detrended / ident.gains
     total = float(np.sum(np.var(detrended, axis=0)))
     found = [(band, mode) for band in ident.bands for mode in band.modes]
     variances = []

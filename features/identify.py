@@ -1,7 +1,8 @@
 """One call from a four-corner acceleration record to its physical modes.
 
 :func:`identify` runs, for each band, detrending and band pre-processing
-(:mod:`features.preprocess`), SSI over all model orders (:mod:`features.ssi`)
+(:mod:`features.preprocess`), the sensors' relative gains from the rigid-body
+constraint (:mod:`features.gains`), SSI over all model orders (:mod:`features.ssi`)
 and the stabilization diagram with automatic mode selection
 (:mod:`features.stabilization`). Everything is deterministic: the same input
 gives the same modes.
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.errors import IdentificationError
+from features.gains import relative_gains
 from features.preprocess import (
     DEFAULT_BANDS,
     Band,
@@ -71,12 +73,16 @@ class Identification:
         All selected modes of all bands, ascending in frequency.
     bands : tuple of BandIdentification
         Per-band results, in the order of the ``bands`` argument.
+    gains : ndarray, shape (4,) or None
+        Relative sensor gains divided out of the band signals (geometric mean 1),
+        None if the record was used as measured.
     """
 
     method: str
     fs_hz: float
     modes: tuple[Mode, ...]
     bands: tuple[BandIdentification, ...]
+    gains: np.ndarray | None = None
 
 
 def _validated(acc: np.ndarray, fs_hz: float, method: str) -> np.ndarray:
@@ -110,14 +116,7 @@ def min_duration_s(band: Band, n_channels: int) -> float:
     return samples / band.fs_hz
 
 
-def _identify_band(
-    acc: np.ndarray,
-    fs_hz: float,
-    method: str,
-    band: Band,
-    criteria: Criteria | None,
-    geometry: BodyGeometry,
-) -> BandIdentification:
+def _band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
     duration = acc.shape[0] / fs_hz
     needed = min_duration_s(band, acc.shape[1])
     if duration < needed:
@@ -126,7 +125,16 @@ def _identify_band(
             f"{needed:.1f} s for {band.block_rows()} block rows at {band.fs_hz:g} Hz: "
             "use a longer record or a band with shorter block rows"
         )
-    y = band_signal(acc, fs_hz, band)
+    return band_signal(acc, fs_hz, band)
+
+
+def _identify_band(
+    y: np.ndarray,
+    method: str,
+    band: Band,
+    criteria: Criteria | None,
+    geometry: BodyGeometry,
+) -> BandIdentification:
     wheel_space = band.wheel_space and y.shape[1] == 4
     ssi: SsiResult = run_ssi(
         y @ geometry.to_wheel_space().T if wheel_space else y,
@@ -150,6 +158,7 @@ def identify(
     bands: Sequence[Band] = DEFAULT_BANDS,
     criteria: Criteria | None = None,
     geometry: BodyGeometry | None = None,
+    self_calibrate: bool = True,
 ) -> Identification:
     """Identify the physical modes of an acceleration record, band by band.
 
@@ -170,6 +179,11 @@ def identify(
     geometry : BodyGeometry, optional
         Vehicle geometry for bands identified in wheel space and grouped by wheel
         (the paper's car by default).
+    self_calibrate : bool
+        Estimate the four sensors' relative gains from the rigid-body constraint
+        in the first wheel-space band's signal (:func:`features.gains.relative_gains`)
+        and divide them out of every band before SSI; a record whose estimate is
+        implausible is used as measured.
 
     Returns
     -------
@@ -186,6 +200,14 @@ def identify(
     """
     acc = remove_trend(_validated(acc, fs_hz, method))
     geometry = geometry or BodyGeometry()
-    results = tuple(_identify_band(acc, fs_hz, method, band, criteria, geometry) for band in bands)
+    signals = [_band_signal(acc, fs_hz, band) for band in bands]
+    rigid = next((y for y, b in zip(signals, bands, strict=True) if b.wheel_space), None)
+    gains = relative_gains(rigid) if self_calibrate and rigid is not None else None
+    if gains is not None:
+        signals = [y / gains for y in signals]
+    results = tuple(
+        _identify_band(y, method, band, criteria, geometry)
+        for y, band in zip(signals, bands, strict=True)
+    )
     modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))
-    return Identification(method, float(fs_hz), modes, results)
+    return Identification(method, float(fs_hz), modes, results, gains)

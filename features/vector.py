@@ -33,9 +33,13 @@ values of the wheel band (:mod:`features.axle`):
 ``rear_axle.*``            the same for the rear axle
 =========================  ==========================================  =====
 
+and last the four relative sensor gains ``gain_fl ... gain_rr`` that were divided out
+of the record (geometric mean 1; NaN when the rigid-body self-calibration of
+:mod:`features.gains` was not plausible and the record was used as measured).
+
 A mode that was not found has ``found = 0`` and NaN in its other values:
 consumers impute (the models use the training mean) and keep the mask as an
-input. Version ``ssi-modes/2`` appended the axle values to ``ssi-modes/1``.
+input. Version ``ssi-modes/2`` appended the axle values and the gains to ``ssi-modes/1``.
 
 :data:`SCHEMA` (version + names) is stored with every dataset and checkpoint;
 a model refuses features of another schema.
@@ -59,6 +63,7 @@ AXLE = (
     "axle.rear_side",
     *(f"{axle}_axle.{q}" for axle in ("front", "rear") for q in ("found", "f_hz", "zeta")),
 )
+GAINS = tuple(f"gain_{c}" for c in CHANNELS)
 
 
 @dataclass(frozen=True)
@@ -84,7 +89,7 @@ class FeatureSchema:
 
 SCHEMA = FeatureSchema(
     version="ssi-modes/2",
-    names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE) + RECORD_LEVEL + AXLE,
+    names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE) + RECORD_LEVEL + AXLE + GAINS,
 )
 
 
@@ -114,6 +119,8 @@ def feature_vector(analysis: Analysis) -> np.ndarray:
             out[base] = 0.0 if mode is None else 1.0
             if mode is not None:
                 out[base + 1 : base + 3] = [mode.f_hz, mode.zeta]
+    if analysis.identification.gains is not None:
+        out[-len(GAINS) :] = analysis.identification.gains
     return out
 
 

@@ -1,0 +1,94 @@
+"""Axle forces, their statistics and the rigid-body gain self-calibration."""
+
+import numpy as np
+import pytest
+
+from features.analysis import analyse
+from features.axle import axle_forces, axle_summary
+from features.gains import relative_gains
+from features.preprocess import WHEEL, band_signal, remove_trend
+from generator import modes_by_label, presets, simulate_drive
+from generator.model import state_space
+
+FS = 200.0
+
+
+def _response(ss, f_hz):
+    s = 2j * np.pi * f_hz
+    return ss.C @ np.linalg.solve(s * np.eye(ss.A.shape[0]) - ss.A, ss.B) + ss.D
+
+
+@pytest.mark.parametrize("f_hz", [1.0, 8.0, 11.0, 17.0])
+def test_axle_forces_are_the_suspension_forces(f_hz):
+    # Reference: the model's own suspension deflections d = z_s - z_u, so the force
+    # on the body at each corner is -(k d + c d'). The body's equations of motion
+    # make the axle forces of the corner accelerations exact at any frequency
+    # (a rigid body): tolerance 1e-9 relative, round-off only.
+    params = presets.paper()
+    ss = state_space(params, outputs=("body_acc", "susp_defl"))
+    h = _response(ss, f_hz)
+    acc, defl = h[:4], h[4:]
+    k, c = np.array(params.spring_n_per_m), np.array(params.damper_ns_per_m)
+    force = -(k + 2j * np.pi * f_hz * c)[:, None] * defl
+    h_track = 0.5 * (params.half_track_front_m + params.half_track_rear_m)
+    expected = (
+        np.vstack(
+            [force[0] + force[1], force[2] + force[3], force[0] - force[1] + force[2] - force[3]]
+        )
+        * np.array([1.0, 1.0, params.half_track_front_m / h_track])[:, None]
+    )
+    got = (axle_forces(acc.T.real) + 1j * axle_forces(acc.T.imag)).T
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("speed_kmh", [40.0, 100.0])
+def test_axle_modes_track_the_wheel_hop_at_any_speed(speed_kmh):
+    # The corner-space wheel band loses the front wheel hop at speed; the axle
+    # forces do not. Five 60 s drives, 1 % noise: median within 2 % of the model's
+    # front and rear wheel-hop poles (single drives scatter by about 1.5 % front,
+    # 3 % rear).
+    ref = modes_by_label(presets.paper())
+    front, rear = [], []
+    for seed in range(5):
+        acc = simulate_drive(
+            presets.paper(), speed_kmh=speed_kmh, duration_s=60, noise=0.01, seed=seed
+        ).acc
+        summary = axle_summary(band_signal(remove_trend(acc), FS, WHEEL), FS)
+        assert summary.front is not None and summary.rear is not None
+        front.append(summary.front.f_hz)
+        rear.append(summary.rear.f_hz)
+    assert np.median(front) == pytest.approx(ref["wheel_fl"].f_hz, rel=0.02)
+    assert np.median(rear) == pytest.approx(ref["wheel_rl"].f_hz, rel=0.02)
+
+
+def test_relative_gains_are_recovered_and_divided_out():
+    # Gains of -3 ... +4 % on the four channels: the rigid-body constraint gives
+    # them back (relative, geometric mean 1) within 0.2 % on a 60 s drive with 1 %
+    # noise (over the randomised fleet the error's standard deviation is 0.04 %),
+    # and the features then match those of the exact sensors: balance within
+    # 0.01 dB, where the uncorrected gains shift it by 0.13 dB (front gains 1.005,
+    # rear 0.99 on average: 20 log10(1.005 / 0.99)).
+    gains = np.array([0.97, 1.04, 1.0, 0.98])
+    drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=4)
+    measured = drive.acc * gains
+    estimate = relative_gains(band_signal(remove_trend(measured), FS, WHEEL))
+    relative = gains / np.exp(np.mean(np.log(gains)))
+    np.testing.assert_allclose(estimate, relative, rtol=2e-3)
+    exact = analyse(drive.acc, FS).axle.balance_db
+    assert analyse(measured, FS).axle.balance_db == pytest.approx(exact, abs=0.01)
+    raw = analyse(measured, FS, self_calibrate=False).axle.balance_db
+    assert abs(raw - exact) > 0.1
+
+
+@pytest.mark.parametrize(
+    "mangle",
+    [
+        lambda y: y[:, [1, 0, 2, 3]],  # left and right front channels swapped
+        lambda y: y * np.array([1.0, -1.0, 1.0, 1.0]),  # one sensor mounted upside down
+        lambda y: np.random.default_rng(0).standard_normal(y.shape),  # not a rigid body
+    ],
+)
+def test_implausible_gains_leave_the_record_as_measured(mangle):
+    drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=1)
+    y = mangle(band_signal(remove_trend(drive.acc), FS, WHEEL))
+    assert relative_gains(y) is None
