@@ -36,7 +36,7 @@ from models.classifier import TyreFaultClassifier
 from models.metrics import scores, table
 
 # -- defaults (each is a command-line option) -------------------------------------------------
-TRAIN_EPISODES = 4000
+TRAIN_EPISODES = 8000
 VAL_EPISODES = 1000
 TRAIN_SEED = 1000  # master seeds of the splits: never shared (evaluate.py uses 3000)
 VAL_SEED = 2000

@@ -58,6 +58,7 @@ def save_checkpoint(
         "feature_schema": model.schema_.to_dict(),
         "classes": list(model.classes_),
         "hyperparameters": model.get_params(),
+        "alarm_threshold": model.alarm_threshold_,
         "config": config or {},
         "metrics": metrics or {},
     }
@@ -116,6 +117,7 @@ def load_checkpoint(
     except (RuntimeError, KeyError) as exc:
         raise CheckpointError(f"{path}: weights do not fit the network ({exc})") from None
     model.net_.to(device).eval()
+    model.alarm_threshold_ = payload.get("alarm_threshold")
     model.config_ = payload.get("config", {})
     model.metrics_ = payload.get("metrics", {})
     return model

@@ -19,6 +19,13 @@ Architecture and choices
 - Loss: cross-entropy, with class weights inverse to the class frequencies when
   ``class_balance`` (the healthy class is rarer than all faults together), plus
   ``deflation_weight`` x Huber loss of the deflation in units of 10 %.
+- Decision: a fault is declared when ``1 - p(none)`` exceeds a threshold set on
+  the validation split so that ``false_alarm_budget`` (2 %) of its healthy drives
+  raise an alarm, the false-alarm target of the issue and of the industry's
+  position (false alarms erode trust in a warning lamp). On the default test split
+  this costs 0.01 in macro-F1 against the most-probable-class rule (0.93 at
+  1.7 % false alarms, against 0.94 at 9.4 %); ``false_alarm_budget=None``
+  restores that rule.
 - Training: AdamW, mini-batches, early stopping on the validation loss with
   ``patience`` epochs and the best weights restored. All randomness (weight
   initialisation, shuffling, dropout, the internal validation split) comes from
@@ -96,6 +103,7 @@ class Hyperparameters:
     deflation_weight: float = 1.0
     class_balance: bool = True
     val_fraction: float = 0.15
+    false_alarm_budget: float | None = 0.02
     seed: int = 0
 
 
@@ -129,6 +137,10 @@ class TyreFaultClassifier:
         Per-epoch training and validation losses.
     best_epoch_ : int
         Epoch whose weights were kept.
+    alarm_threshold_ : float or None
+        Fault-score threshold on ``1 - p(none)`` that lets ``false_alarm_budget``
+        of the validation split's healthy drives raise an alarm; None for the
+        plain most-probable-class rule.
     schema_ : FeatureSchema
         Feature schema of the training data.
     """
@@ -209,6 +221,11 @@ class TyreFaultClassifier:
             torch.manual_seed(hp.seed)
             self._train(tensors, val, weight, progress)
         self.net_.eval()
+        self.alarm_threshold_ = None
+        healthy = val_label == 0
+        if hp.false_alarm_budget is not None and healthy.any():
+            score = 1.0 - self.predict_proba(X_val[healthy])[:, 0]
+            self.alarm_threshold_ = float(np.quantile(score, 1.0 - hp.false_alarm_budget))
         return self
 
     def _train(
@@ -266,14 +283,25 @@ class TyreFaultClassifier:
         """Class probabilities (N, 5), columns in :attr:`classes_` order."""
         return self._forward(X)[0]
 
+    def _decide(self, proba: np.ndarray) -> np.ndarray:
+        if self.alarm_threshold_ is None:
+            return np.argmax(proba, axis=1)
+        alarm = 1.0 - proba[:, 0] > self.alarm_threshold_
+        return np.where(alarm, 1 + np.argmax(proba[:, 1:], axis=1), 0)
+
     def predict(self, X: np.ndarray) -> np.ndarray:
-        """Most probable class per row (0 none, 1 fl, 2 fr, 3 rl, 4 rr)."""
-        return np.argmax(self.predict_proba(X), axis=1)
+        """Diagnosis per row (0 none, 1 fl, 2 fr, 3 rl, 4 rr).
+
+        With :attr:`alarm_threshold_` set, a fault is declared when ``1 - p(none)``
+        exceeds it, and the wheel is the most probable faulty one; otherwise the most
+        probable class.
+        """
+        return self._decide(self.predict_proba(X))
 
     def predict_deflation(self, X: np.ndarray) -> np.ndarray:
         """Deflation of the predicted wheel (%), 0 where the prediction is "none"."""
         proba, defl = self._forward(X)
-        label = np.argmax(proba, axis=1)
+        label = self._decide(proba)
         out = np.zeros(len(label))
         faulty = label > 0
         out[faulty] = defl[faulty, label[faulty] - 1]

@@ -7,7 +7,9 @@ of the training length (a record shorter than one window but at least
 identified by SSI and diagnosed; the verdict averages the windows' class
 probabilities, the deflation is the median over the windows that agree with it,
 and the spread across windows is reported. Features far outside the training
-distribution raise an out-of-distribution warning instead of a confident answer.
+distribution raise an out-of-distribution warning instead of a confident answer,
+and so does a sensor whose gain, checked against the rigid-body constraint of the
+body (:mod:`features.gains`), is off by more than :data:`GAIN_WARNING`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from generator.scenario import FAULT_CLASSES
 
 OOD_SIGMA = 6.0
 """A standardised feature beyond this many training standard deviations is out of distribution."""
+
+GAIN_WARNING = 0.1
+"""A sensor whose estimated relative gain is off by more than this fraction gets a warning (-)."""
 
 
 def resample(recording: Recording, fs_hz: float) -> np.ndarray:
@@ -58,6 +63,24 @@ def out_of_distribution(model: Any, features: np.ndarray) -> list[str]:
     return [SCHEMA.names[k] for k in np.flatnonzero(far) if not SCHEMA.names[k].endswith(".found")]
 
 
+def gain_warnings(gains: list[np.ndarray | None]) -> list[str]:
+    """Warnings from the rigid-body gain check of each window (:mod:`features.gains`)."""
+    if any(g is None for g in gains):
+        return [
+            "the channels do not move like the corners of a rigid body (fl - fr - rl + rr "
+            "should vanish in the wheel band): check the channel order and signs; "
+            "analysed as measured"
+        ]
+    relative = np.median(gains, axis=0) - 1.0
+    k = int(np.argmax(np.abs(relative)))
+    if abs(relative[k]) <= GAIN_WARNING:
+        return []
+    return [
+        f"sensor {CHANNELS[k]} reads {100 * relative[k]:+.0f} % against the others "
+        "(rigid-body check): check its sensitivity or --scale; divided out"
+    ]
+
+
 def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]:
     """Verdict, probabilities, modes, spread and warnings for one recording."""
     fs = float(model.config_.get("fs", 200.0))
@@ -81,6 +104,7 @@ def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]
             f"training data ({', '.join(odd[:4])}{', ...' if len(odd) > 4 else ''}); "
             "another vehicle or a sensor fault? treat the verdict with caution"
         )
+    warnings.extend(gain_warnings([a.identification.gains for a in analyses]))
     if len(parts) > 1 and agree.mean() < 1:
         warnings.append(f"windows disagree: {agree.sum()} of {len(parts)} support the verdict")
     return {

@@ -183,6 +183,19 @@ def test_implausible_magnitude_warns_about_units(clean, tmp_path):
     )
 
 
+def test_sensor_gain_and_channel_order_problems_are_reported(model_path, clean, tmp_path):
+    header, rows = _rows(clean)
+    rl = header.index("rl")
+    hot = [[*r[:rl], repr(float(r[rl]) * 1.25), *r[rl + 1 :]] for r in rows]
+    _, [verdict] = _predict(model_path, _write(tmp_path / "hot.csv", header, hot))
+    assert any("sensor rl reads +" in w and "rigid-body check" in w for w in verdict["warnings"])
+    swapped = [h.replace("fl", "tmp").replace("fr", "fl").replace("tmp", "fr") for h in header]
+    _, [verdict] = _predict(model_path, _write(tmp_path / "swapped.csv", swapped, rows))
+    assert any("check the channel order and signs" in w for w in verdict["warnings"])
+    _, [verdict] = _predict(model_path, clean)
+    assert not any("rigid" in w for w in verdict["warnings"])
+
+
 def test_long_record_is_analysed_in_windows(model_path, tmp_path):
     drive = simulate_drive(presets.paper(), duration_s=130, noise=0.01, seed=4)
     write_recording(Recording(acc=drive.acc, fs_hz=200.0), tmp_path / "long.csv")
