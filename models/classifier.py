@@ -225,7 +225,8 @@ class TyreFaultClassifier:
         healthy = val_label == 0
         if hp.false_alarm_budget is not None and healthy.any():
             score = 1.0 - self.predict_proba(X_val[healthy])[:, 0]
-            self.alarm_threshold_ = float(np.quantile(score, 1.0 - hp.false_alarm_budget))
+            threshold = np.quantile(score, 1.0 - hp.false_alarm_budget, method="higher")
+            self.alarm_threshold_ = float(threshold)
         return self
 
     def _train(
