@@ -2,17 +2,18 @@
 
 Architecture and choices
 ------------------------
-- Inputs: the 70 values of :data:`features.vector.SCHEMA`, standardised with the
+- Inputs: the 74 values of :data:`features.vector.SCHEMA`, standardised with the
   training split's mean and standard deviation (stored with the model). Values
   of modes that were not found (NaN) become 0 after standardisation, i.e. the
   training mean; their ``found`` masks stay inputs.
 - Body: an MLP, ``depth`` hidden layers of ``width`` units (default 3 x 64) with
   GELU and dropout 0.2. The inputs are few, tabular and noisy, so the net must
-  be small and regularised: on the default validation split 2 x 128 with dropout
-  0.1 and weight decay 1e-4 over-fitted within 60 epochs (macro-F1 0.53), 3 x 64
-  with dropout 0.2, weight decay 1e-3 and learning rate 5e-4 reached 0.57; a
-  gradient-boosted tree ensemble on the same features reached 0.59, so the
-  features, not the network, limit the score.
+  be small and regularised: on the first feature schema (``ssi-modes/1``, no axle
+  forces) 2 x 128 with dropout 0.1 and weight decay 1e-4 over-fitted within 60
+  epochs, 3 x 64 with dropout 0.2, weight decay 1e-3 and learning rate 5e-4 did
+  best. On ``ssi-modes/2`` widths of 128 and 2 x 256, dropout 0.1, a learning rate
+  of 1e-3 and a heavier deflation loss all scored within 0.01 in macro-F1 of the
+  default, the spread of the alarm threshold from 200 healthy validation drives.
 - Heads: 5 class logits (none, fl, fr, rl, rr) and 4 deflation outputs, one per
   wheel (%). The deflation reported is that of the predicted wheel (0 for
   "none"); only the true wheel's output is trained, on faulty drives.
