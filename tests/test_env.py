@@ -116,8 +116,9 @@ def test_features_observation_follows_schema():
 
 _FRONT_GAP = pytest.mark.xfail(
     strict=True,
-    reason="open (issue 3): the healthy car's front wheel-hop modes are often not identified "
-    "with the environment's tolerances, so there is no healthy value to compare with",
+    reason="open (issue 3): corner-space SSI often misses the healthy car's front wheel-hop "
+    "modes, so there is no healthy value to compare with; the axle features show the "
+    "deflated front wheel (test_deflated_wheel_shows_at_its_corner_in_the_axle_features)",
 )
 
 
@@ -152,20 +153,25 @@ def test_deflated_wheel_shows_at_its_corner_in_the_axle_features(wheel, speed_km
     # and the deflated side less than the other (side correlation of that axle
     # down for a left, up for a right wheel; about 0.13), at low and high speed.
     # Thresholds at half the model effect, against a scatter of 0.03 dB and 0.013
-    # over 60 s drives of one car.
+    # over 60 s drives of one car. The axle's wheel-hop pole, one pole for both
+    # wheels, moves down by 2-3 % (the deflated wheel's own mode, 14 % lower, lies
+    # within its partner's half-power bandwidth); threshold 1 %.
     env = TyreFaultEnv(duration_s=60.0, observation="features")
     pins = {"speed_kmh": speed_kmh, "road_class": "B", "noise": 0.0, "payload_kg": 0.0}
-    names = ("axle.balance_db", f"axle.{'front' if wheel[0] == 'f' else 'rear'}_side")
+    axle = "front" if wheel[0] == "f" else "rear"
+    names = ("axle.balance_db", f"axle.{axle}_side", f"{axle}_axle.f_hz")
     columns = [SCHEMA.index(name) for name in names]
-    shift = []
+    healthy, faulty = [], []
     for seed in range(3):
         h, _ = env.reset(seed=seed, options={**pins, "wheel": "none"})
         f, _ = env.reset(seed=seed, options={**pins, "wheel": wheel, "deflation_pct": 40.0})
-        shift.append(f[columns] - h[columns])
-    balance, side = np.median(shift, axis=0)
+        healthy.append(h[columns])
+        faulty.append(f[columns])
+    balance, side, _ = np.median(np.subtract(faulty, healthy), axis=0)
     axle_sign, side_sign = (-1 if wheel[0] == "f" else 1), (-1 if wheel[1] == "l" else 1)
     assert axle_sign * balance > 0.35
     assert side_sign * side > 0.06
+    assert np.median(faulty, axis=0)[2] < 0.99 * np.median(healthy, axis=0)[2]
 
 
 def test_online_episode_leaks_and_rewards_a_timely_declaration():
