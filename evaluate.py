@@ -56,7 +56,7 @@ FEATURE_GROUPS = {
     "body modes": ("bounce.", "pitch.", "roll."),
     "wheel-hop modes": ("wheel_",),
     "record level (rms, residual)": ("rms_", "energy_residual"),
-    "axle forces": ("axle.", "front_axle.", "rear_axle."),
+    "axle forces": ("axle.", "axle_", "front_axle.", "rear_axle."),
 }
 
 

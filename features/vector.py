@@ -33,6 +33,9 @@ values of the wheel band (:mod:`features.axle`):
 ``rear_axle.*``            the same for the rear axle
 =========================  ==========================================  =====
 
+then the same three statistics per band of :data:`features.axle.SPECTRAL_BANDS_HZ`
+(``axle_5_8hz.balance_db``, ``axle_5_8hz.front_side``, ``axle_5_8hz.rear_side``,
+``axle_8_10hz.balance_db``, ... up to ``axle_27_35hz.rear_side``: 24 values),
 and last the four relative sensor gains ``gain_fl ... gain_rr`` that were divided out
 of the record (geometric mean 1; NaN when the rigid-body self-calibration of
 :mod:`features.gains` was not plausible and the record was used as measured).
@@ -47,11 +50,13 @@ a model refuses features of another schema.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from features.analysis import Analysis, analyse
+from features.axle import SPECTRAL_BANDS_HZ, STATISTICS
 from features.labels import LABELS
 from features.recording import CHANNELS
 
@@ -62,6 +67,11 @@ AXLE = (
     "axle.front_side",
     "axle.rear_side",
     *(f"{axle}_axle.{q}" for axle in ("front", "rear") for q in ("found", "f_hz", "zeta")),
+)
+AXLE_BANDS = tuple(
+    f"axle_{lo:g}_{hi:g}hz.{q}"
+    for lo, hi in itertools.pairwise(SPECTRAL_BANDS_HZ)
+    for q in STATISTICS
 )
 GAINS = tuple(f"gain_{c}" for c in CHANNELS)
 
@@ -89,7 +99,11 @@ class FeatureSchema:
 
 SCHEMA = FeatureSchema(
     version="ssi-modes/2",
-    names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE) + RECORD_LEVEL + AXLE + GAINS,
+    names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE)
+    + RECORD_LEVEL
+    + AXLE
+    + AXLE_BANDS
+    + GAINS,
 )
 
 
@@ -119,6 +133,8 @@ def feature_vector(analysis: Analysis) -> np.ndarray:
             out[base] = 0.0 if mode is None else 1.0
             if mode is not None:
                 out[base + 1 : base + 3] = [mode.f_hz, mode.zeta]
+        start = tail + 5 + len(AXLE)
+        out[start : start + len(AXLE_BANDS)] = axle.bands.ravel()
     if analysis.identification.gains is not None:
         out[-len(GAINS) :] = analysis.identification.gains
     return out
