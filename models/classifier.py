@@ -2,7 +2,7 @@
 
 Architecture and choices
 ------------------------
-- Inputs: the 74 values of :data:`features.vector.SCHEMA`, standardised with the
+- Inputs: the 98 values of :data:`features.vector.SCHEMA`, standardised with the
   training split's mean and standard deviation (stored with the model). Values
   of modes that were not found (NaN) become 0 after standardisation, i.e. the
   training mean; their ``found`` masks stay inputs.

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from features.analysis import analyse
-from features.axle import axle_forces, axle_summary
+from features.axle import SPECTRAL_BANDS_HZ, axle_forces, axle_summary
 from features.gains import relative_gains
 from features.preprocess import WHEEL, band_signal, remove_trend
 from generator import modes_by_label, presets, simulate_drive
@@ -92,3 +92,28 @@ def test_implausible_gains_leave_the_record_as_measured(mangle):
     drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=1)
     y = mangle(band_signal(remove_trend(drive.acc), FS, WHEEL))
     assert relative_gains(y) is None
+
+
+@pytest.mark.parametrize("wheel", ["fl", "rr"])
+def test_band_statistics_show_a_deflation_above_the_wheel_hop(wheel):
+    # Above the wheel hop the force a tyre passes grows with its stiffness; below
+    # it the tyre is nearly rigid next to the suspension spring. Paired drives
+    # (same roads, 1 % noise, 60 s, 40 km/h), healthy vs 40 % deflated, median of
+    # three: the model effect is 1.3-1.8 dB in the balance and 0.2-0.4 in that
+    # axle's side correlation in every band from 10 Hz up, about 0.2 dB in the
+    # 5-8 Hz band below both hop frequencies. Thresholds at about two thirds of
+    # the effect, and 0.5 dB below.
+    params = presets.paper().with_deflation(**{wheel: 40.0})
+    shift = []
+    for seed in range(3):
+        healthy = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=seed).acc
+        faulty = simulate_drive(params, duration_s=60, noise=0.01, seed=seed).acc
+        shift.append(analyse(faulty, FS).axle.bands - analyse(healthy, FS).axle.bands)
+    shift = np.median(shift, axis=0)
+    above = np.array(SPECTRAL_BANDS_HZ[:-1]) >= 10.0
+    assert SPECTRAL_BANDS_HZ[:2] == (5.0, 8.0)
+    axle_sign, side_sign = (-1, -1) if wheel == "fl" else (1, 1)
+    side = shift[:, 1 if wheel[0] == "f" else 2]
+    assert np.all(axle_sign * shift[above, 0] > 1.0)
+    assert np.all(side_sign * side[above] > 0.14)
+    assert abs(shift[0, 0]) < 0.5
