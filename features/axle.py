@@ -62,7 +62,8 @@ import itertools
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import csd
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.signal import get_window
 
 from features.preprocess import WHEEL, BodyGeometry, Criteria
 from features.ssi import run_ssi
@@ -158,24 +159,27 @@ def band_statistics(forces: np.ndarray, fs_hz: float) -> np.ndarray:
     Parameters
     ----------
     forces : ndarray, shape (n, 3)
-        Axle forces from :func:`axle_forces` (N).
+        Axle forces from :func:`axle_forces` (N), band-limited (no DC).
     fs_hz : float
         Sample rate (Hz).
 
     Returns
     -------
     ndarray, shape (len(SPECTRAL_BANDS_HZ) - 1, 3)
-        Per band: the real part of the Welch cross-spectral matrix summed over the
-        band (the band's co-variance), reduced like the whole-band covariance.
+        Per band: the real part of the Welch cross-spectral matrix (Hann segments of
+        :data:`WELCH_SEGMENT_S`, half overlap) summed over the band, the band's
+        co-variance, reduced like the whole-band covariance. The statistics are
+        ratios, so the spectra need no scaling.
     """
-    nperseg = min(forces.shape[0], round(WELCH_SEGMENT_S * fs_hz))
-    f, s = csd(forces[:, :, None], forces[:, None, :], fs=fs_hz, nperseg=nperseg, axis=0)
-    return np.array(
-        [
-            _statistics(s[(f >= lo) & (f < hi)].sum(axis=0).real)
-            for lo, hi in itertools.pairwise(SPECTRAL_BANDS_HZ)
-        ]
-    )
+    n = min(forces.shape[0], round(WELCH_SEGMENT_S * fs_hz))
+    segments = sliding_window_view(forces, n, axis=0)[:: max(1, n // 2)]  # (k, 3, n)
+    spectra = np.fft.rfft(segments * get_window("hann", n), axis=-1)
+    f = np.fft.rfftfreq(n, 1.0 / fs_hz)
+    out = []
+    for lo, hi in itertools.pairwise(SPECTRAL_BANDS_HZ):
+        x = spectra[:, :, (f >= lo) & (f < hi)]
+        out.append(_statistics(np.einsum("kaf,kbf->ab", x, x.conj()).real))
+    return np.array(out)
 
 
 def axle_forces(y: np.ndarray, geometry: BodyGeometry | None = None) -> np.ndarray:

@@ -1,10 +1,19 @@
 """Axle forces, their statistics and the rigid-body gain self-calibration."""
 
+import itertools
+
 import numpy as np
 import pytest
+from scipy.signal import csd
 
 from features.analysis import analyse
-from features.axle import SPECTRAL_BANDS_HZ, axle_forces, axle_summary
+from features.axle import (
+    SPECTRAL_BANDS_HZ,
+    WELCH_SEGMENT_S,
+    axle_forces,
+    axle_summary,
+    band_statistics,
+)
 from features.gains import relative_gains
 from features.preprocess import WHEEL, band_signal, remove_trend
 from generator import modes_by_label, presets, simulate_drive
@@ -117,3 +126,25 @@ def test_band_statistics_show_a_deflation_above_the_wheel_hop(wheel):
     assert np.all(axle_sign * shift[above, 0] > 1.0)
     assert np.all(side_sign * side[above] > 0.14)
     assert abs(shift[0, 0]) < 0.5
+
+
+def test_band_statistics_match_scipy_welch_cross_spectra():
+    # Reference: scipy.signal.csd (Hann, half overlap, constant detrend) of the same
+    # axle forces, summed over each band; the forces are high-passed, so the
+    # detrending of the reference changes nothing in the bands. Round-off only.
+    drive = simulate_drive(presets.paper().with_deflation(fl=30), duration_s=60, seed=1)
+    forces = axle_forces(band_signal(remove_trend(drive.acc), FS, WHEEL))
+    n = round(WELCH_SEGMENT_S * FS)
+    f, s = csd(forces[:, :, None], forces[:, None, :], fs=FS, nperseg=n, axis=0)
+    expected = []
+    for lo, hi in itertools.pairwise(SPECTRAL_BANDS_HZ):
+        cov = s[(f >= lo) & (f < hi)].sum(axis=0).real
+        sd = np.sqrt(np.diag(cov))
+        expected.append(
+            [
+                10 * np.log10(cov[0, 0] / cov[1, 1]),
+                cov[0, 2] / sd[0] / sd[2],
+                cov[1, 2] / sd[1] / sd[2],
+            ]
+        )
+    np.testing.assert_allclose(band_statistics(forces, FS), expected, rtol=1e-9, atol=1e-12)
