@@ -24,8 +24,8 @@ Architecture and choices
   the validation split so that ``false_alarm_budget`` (2 %) of its healthy drives
   raise an alarm, the false-alarm target of the issue and of the industry's
   position (false alarms erode trust in a warning lamp). On the default test split
-  this costs 0.01 in macro-F1 against the most-probable-class rule (0.93 at
-  1.7 % false alarms, against 0.94 at 9.4 %); ``false_alarm_budget=None``
+  this costs 0.007 in macro-F1 against the most-probable-class rule (0.964 at
+  1.1 % false alarms, against 0.971 at 5.0 %); ``false_alarm_budget=None``
   restores that rule.
 - Training: AdamW, mini-batches, early stopping on the validation loss with
   ``patience`` epochs and the best weights restored. All randomness (weight
