@@ -124,7 +124,8 @@ class AxleSummary:
 
     def to_dict(self) -> dict[str, object]:
         """JSON view: the statistics, each axle's ``f_hz`` and ``zeta`` (null if none), bands."""
-        out: dict[str, object] = dict(zip(STATISTICS, self._whole(), strict=True))
+        whole = (self.balance_db, self.front_side, self.rear_side)
+        out: dict[str, object] = dict(zip(STATISTICS, whole, strict=True))
         for name, mode in (("front", self.front), ("rear", self.rear)):
             out[name] = None if mode is None else {"f_hz": mode.f_hz, "zeta": mode.zeta}
         out["bands"] = [
@@ -132,9 +133,6 @@ class AxleSummary:
             for (lo, hi), row in zip(itertools.pairwise(SPECTRAL_BANDS_HZ), self.bands, strict=True)
         ]
         return out
-
-    def _whole(self) -> tuple[float, float, float]:
-        return self.balance_db, self.front_side, self.rear_side
 
 
 STATISTICS = ("balance_db", "front_side", "rear_side")
