@@ -168,7 +168,7 @@ def analyse(
                 )
             )
     modes.sort(key=lambda m: (m.f_hz, m.label or ""))
-    wheel = next((b for b in ident.bands if b.band.wheel_space and b.data.shape[1] == 4), None)
+    wheel = ident.rigid_band()
     return Analysis(
         modes=tuple(modes),
         residual_pct=residual,

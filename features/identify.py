@@ -84,6 +84,22 @@ class Identification:
     bands: tuple[BandIdentification, ...]
     gains: np.ndarray | None = None
 
+    def rigid_band(self) -> BandIdentification | None:
+        """The band the gains and the axle forces come from (:func:`rigid_band_index`)."""
+        k = rigid_band_index([b.band for b in self.bands], self.bands[0].data.shape[1])
+        return None if k is None else self.bands[k]
+
+
+def rigid_band_index(bands: Sequence[Band], n_channels: int) -> int | None:
+    """Index of the first wheel-space band, if the record has the four corner channels.
+
+    In that band the body moves as a rigid mass: it gives the sensor gains
+    (:mod:`features.gains`) and the axle forces (:mod:`features.axle`).
+    """
+    if n_channels != 4:
+        return None
+    return next((k for k, band in enumerate(bands) if band.wheel_space), None)
+
 
 def _validated(acc: np.ndarray, fs_hz: float, method: str) -> np.ndarray:
     if method not in METHODS:
@@ -201,8 +217,8 @@ def identify(
     acc = remove_trend(_validated(acc, fs_hz, method))
     geometry = geometry or BodyGeometry()
     signals = [_band_signal(acc, fs_hz, band) for band in bands]
-    rigid = next((y for y, b in zip(signals, bands, strict=True) if b.wheel_space), None)
-    gains = relative_gains(rigid) if self_calibrate and rigid is not None else None
+    rigid = rigid_band_index(bands, acc.shape[1])
+    gains = relative_gains(signals[rigid]) if self_calibrate and rigid is not None else None
     if gains is not None:
         signals = [y / gains for y in signals]
     results = tuple(

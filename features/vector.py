@@ -56,7 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.analysis import Analysis, analyse
-from features.axle import SPECTRAL_BANDS_HZ, STATISTICS
+from features.axle import SPECTRAL_BANDS_HZ, STATISTICS, AxleSummary
 from features.labels import LABELS
 from features.recording import CHANNELS
 
@@ -122,22 +122,28 @@ def feature_vector(analysis: Analysis) -> np.ndarray:
                 *mode.shape,
                 mode.energy_pct,
             ]
-    tail = len(LABELS) * len(PER_MODE)
-    out[tail : tail + 4] = analysis.rms
-    out[tail + 4] = analysis.residual_pct
-    axle = analysis.axle
-    if axle is not None:
-        out[tail + 5 : tail + 8] = [axle.balance_db, axle.front_side, axle.rear_side]
-        for k, mode in enumerate((axle.front, axle.rear)):
-            base = tail + 8 + 3 * k
-            out[base] = 0.0 if mode is None else 1.0
-            if mode is not None:
-                out[base + 1 : base + 3] = [mode.f_hz, mode.zeta]
-        start = tail + 5 + len(AXLE)
-        out[start : start + len(AXLE_BANDS)] = axle.bands.ravel()
-    if analysis.identification.gains is not None:
-        out[-len(GAINS) :] = analysis.identification.gains
+    gains = analysis.identification.gains
+    out[len(LABELS) * len(PER_MODE) :] = np.concatenate(
+        [
+            analysis.rms,
+            [analysis.residual_pct],
+            _axle_values(analysis.axle),
+            np.full(len(GAINS), np.nan) if gains is None else gains,
+        ]
+    )
     return out
+
+
+def _axle_values(axle: AxleSummary | None) -> np.ndarray:
+    """The :data:`AXLE` and :data:`AXLE_BANDS` values, all NaN without an axle summary."""
+    if axle is None:
+        return np.full(len(AXLE) + len(AXLE_BANDS), np.nan)
+    per_axle = [
+        [0.0, np.nan, np.nan] if mode is None else [1.0, mode.f_hz, mode.zeta]
+        for mode in (axle.front, axle.rear)
+    ]
+    whole = [axle.balance_db, axle.front_side, axle.rear_side]
+    return np.concatenate([whole, *per_axle, axle.bands.ravel()])
 
 
 def extract_features(acc: np.ndarray, fs_hz: float, method: str = "cov") -> np.ndarray:
