@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.axle import AxleSummary, axle_summary
-from features.energy import cluster_variance, energy_shares
+from features.energy import cluster_variances, energy_shares
 from features.identify import Identification, identify
 from features.labels import BodyGeometry, label_modes
 from features.preprocess import DEFAULT_BANDS, Band, remove_trend
@@ -143,12 +143,7 @@ def analyse(
         detrended = detrended / ident.gains
     total = float(np.sum(np.var(detrended, axis=0)))
     found = [(band, mode) for band in ident.bands for mode in band.modes]
-    variances = []
-    for band in ident.bands:
-        st = band.stabilization
-        for k in range(len(band.modes)):
-            members = np.flatnonzero(st.cluster == k)
-            variances.append(cluster_variance(band.ssi, st.order[members], st.index[members]))
+    variances = [v for band in ident.bands for v in cluster_variances(band.ssi, band.stabilization)]
     shares, residual = energy_shares(variances, total)
     labelling = label_modes([m.shape for _, m in found], [b.band.name for b, _ in found], geometry)
     modes = []

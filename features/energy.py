@@ -23,14 +23,22 @@ interfere; it is reported as is.
 A single pole's decomposition is sensitive to which model order it comes from
 (a spurious pole next to a physical one can take part of its energy), so a
 selected mode's variance is the median over all the stable poles of its cluster
-in the stabilization diagram (:func:`cluster_variance`).
+in the stabilization diagram (:func:`cluster_variances`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from features.ssi import SsiResult
+from features.ssi import SsiModel, SsiResult
+from features.stabilization import Stabilization
+
+
+def _pole_variances(model: SsiModel, indices: np.ndarray) -> np.ndarray:
+    """:func:`mode_variance` of several poles of one model, one solve, shape (k, l)."""
+    phi = model.C @ model.psi[:, indices]  # (l, k)
+    g = np.linalg.solve(model.psi, model.G)[indices]  # (k, l)
+    return 2.0 * np.real(phi.T * g / model.mu[indices, None])
 
 
 def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
@@ -49,16 +57,20 @@ def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
         Variance contributed by the pole and its conjugate, per channel ((m/s^2)^2).
     """
     model = next(m for m in ssi.models if m.order == order)
-    phi = model.C @ model.psi[:, index]
-    g = np.linalg.solve(model.psi, model.G)[index]
-    return 2.0 * np.real(phi * g / model.mu[index])
+    return _pole_variances(model, np.array([index]))[0]
 
 
-def cluster_variance(ssi: SsiResult, orders: np.ndarray, indices: np.ndarray) -> np.ndarray:
-    """Channel-wise median of :func:`mode_variance` over a cluster's poles ((m/s^2)^2)."""
-    return np.median(
-        [mode_variance(ssi, int(o), int(i)) for o, i in zip(orders, indices, strict=True)], axis=0
-    )
+def cluster_variances(ssi: SsiResult, stabilization: Stabilization) -> list[np.ndarray]:
+    """Per selected mode, the channel-wise median of :func:`mode_variance` over the
+    stable poles of its cluster ((m/s^2)^2); one solve per model order."""
+    members = np.flatnonzero(stabilization.cluster >= 0)
+    per_pole = np.empty((members.size, ssi.r0.shape[0]))
+    for model in ssi.models:
+        here = np.flatnonzero(stabilization.order[members] == model.order)
+        if here.size:
+            per_pole[here] = _pole_variances(model, stabilization.index[members[here]])
+    cluster = stabilization.cluster[members]
+    return [np.median(per_pole[cluster == k], axis=0) for k in range(len(stabilization.modes))]
 
 
 def energy_shares(variances: list[np.ndarray], total_variance: float) -> tuple[np.ndarray, float]:

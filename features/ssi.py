@@ -217,14 +217,14 @@ def _poles_and_shapes(
     a: np.ndarray, c: np.ndarray, fs_hz: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     mu, psi = np.linalg.eig(a)
-    with np.errstate(divide="ignore"):
-        lam = np.log(mu.astype(complex)) * fs_hz
-    f_hz = np.abs(lam) / (2 * np.pi)
-    order = np.lexsort((mu.imag, f_hz))
-    mu, psi, lam, f_hz = mu[order], psi[:, order], lam[order], f_hz[order]
+    mu, psi = mu.astype(complex, copy=False), psi.astype(complex, copy=False)
     with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.log(mu) * fs_hz
+        f_hz = np.abs(lam) / (2 * np.pi)
+        order = np.lexsort((mu.imag, f_hz))
+        mu, psi, lam, f_hz = mu[order], psi[:, order], lam[order], f_hz[order]
         zeta = np.where(np.isfinite(lam), -lam.real / np.abs(lam), 1.0)
-    return mu.astype(complex), psi.astype(complex), lam, f_hz, zeta, _shapes(c, psi)
+    return mu, psi, lam, f_hz, zeta, _shapes(c, psi)
 
 
 def _shapes(c: np.ndarray, psi: np.ndarray) -> np.ndarray:

@@ -157,23 +157,35 @@ def _pole_table(ssi: SsiResult) -> tuple[np.ndarray, ...]:
     )
 
 
-def span_mac(shape: np.ndarray, basis: np.ndarray) -> float:
+def span_mac(shape: np.ndarray, basis: np.ndarray) -> np.ndarray | float:
     """Share of a shape's squared norm in the span of other shapes (-).
 
     Equals :func:`mac` for a single basis vector; for the two shapes of a
     near-degenerate pair (e.g. the in-phase and anti-phase wheel hop of one axle),
     whose individual shapes rotate freely within their plane from one model
-    order to the next, it is 1 for any shape in that plane.
+    order to the next, it is 1 for any shape in that plane. Computed as
+    ``g^H W^+ g / (s^H s)`` with ``g = B^* s`` and the Gram matrix ``W = B^* B^T``,
+    so zero rows of ``basis`` add nothing: batches of different basis sizes are
+    padded with zeros.
 
     Parameters
     ----------
-    shape : ndarray, shape (l,)
-        The shape.
-    basis : ndarray, shape (k, l)
-        Spanning shapes, one per row.
+    shape : ndarray, shape (..., l)
+        The shape(s).
+    basis : ndarray, shape (..., k, l)
+        Spanning shapes, one per row, for each shape; all-zero rows are ignored.
+
+    Returns
+    -------
+    float or ndarray, shape (...)
+        A float for a single shape.
     """
-    q, _ = np.linalg.qr(np.atleast_2d(basis).T)
-    return float(np.linalg.norm(q.conj().T @ shape) ** 2 / np.vdot(shape, shape).real)
+    shape, basis = np.asarray(shape), np.asarray(basis)
+    g = np.einsum("...kl,...l->...k", basis.conj(), shape)
+    gram = basis.conj() @ np.swapaxes(basis, -1, -2)
+    inside = np.einsum("...k,...kj,...j->...", g.conj(), np.linalg.pinv(gram, hermitian=True), g)
+    share = inside.real / np.sum(np.abs(shape) ** 2, axis=-1)
+    return float(share) if shape.ndim == 1 else share
 
 
 def _stable_flags(
@@ -184,16 +196,24 @@ def _stable_flags(
     physical: np.ndarray,
     criteria: Criteria,
 ) -> np.ndarray:
-    stable = np.zeros(order.size, dtype=bool)
-    orders = np.unique(order)
-    for prev, cur in itertools.pairwise(orders):
+    """A physical pole is stable if the span MAC with its neighbours of the previous order
+    (poles within ``tol_f`` and ``tol_zeta``) reaches ``mac_min``; one batch per band."""
+    current, neighbours = [], []
+    for prev, cur in itertools.pairwise(np.unique(order)):
         p = np.flatnonzero((order == prev) & physical)
-        for c in np.flatnonzero((order == cur) & physical):
-            near = p[
-                (np.abs(f_hz[p] / f_hz[c] - 1) <= criteria.tol_f)
-                & (np.abs(zeta[p] / zeta[c] - 1) <= criteria.tol_zeta)
-            ]
-            stable[c] = near.size > 0 and span_mac(shapes[c], shapes[near]) >= criteria.mac_min
+        c = np.flatnonzero((order == cur) & physical)
+        near = (np.abs(f_hz[p][None, :] / f_hz[c][:, None] - 1) <= criteria.tol_f) & (
+            np.abs(zeta[p][None, :] / zeta[c][:, None] - 1) <= criteria.tol_zeta
+        )
+        for row in np.flatnonzero(near.any(axis=1)):
+            current.append(c[row])
+            neighbours.append(p[near[row]])
+    stable = np.zeros(order.size, dtype=bool)
+    if current:
+        basis = np.zeros((len(current), max(map(len, neighbours)), shapes.shape[1]), complex)
+        for row, members in enumerate(neighbours):
+            basis[row, : members.size] = shapes[members]
+        stable[current] = span_mac(shapes[current], basis) >= criteria.mac_min
     return stable
 
 
