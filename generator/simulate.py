@@ -160,20 +160,19 @@ def frequency_response(disc: ModalDiscretisation, f_hz: np.ndarray) -> np.ndarra
     Every continuous mode contributes ``(a + b q) / (q - E)`` with ``q = exp(2j pi
     f dt)``; the retained half of each conjugate pair also stands for its partner,
     whose term is the complex conjugate evaluated at ``conj(q)``. All terms are
-    gathered in one matrix product: ``H = T K`` with ``T`` the (nf, 4r) scalar
-    responses ``1 / (q - E)`` and ``q / (q - E)`` of every pole and ``K`` their
-    (4r, p m) residue matrices.
+    gathered in one matrix product of the (nf, 2r) scalar responses ``1 / (q - E)``
+    of every pole and its conjugate with their residue matrices for the
+    numerators ``a`` and ``b``; the latter's products are multiplied by ``q``.
     """
     q = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * disc.dt_s)[:, None]
     half = disc.out / 2.0  # (p, r)
     p, m = half.shape[0], disc.in_now.shape[1]
     k_now = np.einsum("pr,rm->rpm", half, disc.in_now).reshape(-1, p * m)
     k_next = np.einsum("pr,rm->rpm", half, disc.in_next).reshape(-1, p * m)
-    inv = 1.0 / (q - disc.decay[None, :])
-    inv_conj = 1.0 / (q - disc.decay.conj()[None, :])
-    t = np.hstack([inv, q * inv, inv_conj, q * inv_conj])  # (nf, 4r)
-    k = np.vstack([k_now, k_next, k_now.conj(), k_next.conj()])  # (4r, p m)
-    return (t @ k).reshape(-1, p, m) + disc.feed[None]
+    poles = np.concatenate([disc.decay, disc.decay.conj()])
+    k = np.block([[k_now, k_next], [k_now.conj(), k_next.conj()]])  # (2r, 2 p m)
+    terms = (1.0 / (q - poles[None, :])) @ k  # (nf, 2 p m): the 1 and the q numerators
+    return (terms[:, : p * m] + q * terms[:, p * m :]).reshape(-1, p, m) + disc.feed[None]
 
 
 @dataclass(frozen=True)
