@@ -16,13 +16,16 @@ detrended record (all frequencies), in percent. Because each band is filtered
 only outside its modes, band models keep the modes' absolute variances, and
 modes from different bands compare directly. The shares of all identified modes
 plus an explicit residual sum to 100 %; the residual holds sensor noise, energy
-outside the bands (above 25 Hz, between 5 and 6 Hz) and unidentified modes. A
-share can be slightly negative when close modes' correlation functions
-interfere; it is reported as is.
+outside the bands (above 25 Hz, between 5 and 6 Hz) and unidentified modes. The
+decomposition is not a partition: when close, heavily damped modes' correlation
+functions interfere, a share can be negative and a band's modes can add up to
+more than its variance, which drives the residual below zero (on 100 randomised
+60 s drives: a negative residual in 15 %, down to -34 %; a negative share in
+13 %, down to -7 %). Values are reported as they are.
 
 A single pole's decomposition is sensitive to which model order it comes from
 (a spurious pole next to a physical one can take part of its energy), so a
-selected mode's variance is the median over all the stable poles of its cluster
+selected mode's variance is the median over all the poles of its group
 in the stabilization diagram (:func:`cluster_variances`).
 """
 
@@ -62,7 +65,7 @@ def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
 
 def cluster_variances(ssi: SsiResult, stabilization: Stabilization) -> list[np.ndarray]:
     """Per selected mode, the channel-wise median of :func:`mode_variance` over the
-    stable poles of its cluster ((m/s^2)^2); one solve per model order."""
+    poles of its group in the stabilization diagram ((m/s^2)^2); one solve per model order."""
     members = np.flatnonzero(stabilization.cluster >= 0)
     per_pole = np.empty((members.size, ssi.r0.shape[0]))
     for model in ssi.models:

@@ -2,13 +2,13 @@
 
 A rigid body has three vertical degrees of freedom (heave, pitch, roll), so its
 four corner accelerations satisfy one exact constraint: the warp combination
-``a_fl - a_fr - a_rl + a_rr`` is zero at every instant (for the rectangular
-corner layout of :class:`features.preprocess.BodyGeometry`). Sensors with gains
-``g_c`` measure ``y_c = g_c a_c``, so the measured covariance has its
-near-null direction at ``h_c ~ w_c / g_c`` (``w = (1, -1, -1, 1)``): the
-eigenvector of the smallest eigenvalue gives all four gains up to one common
-factor. That factor cancels in every ratio, correlation, frequency and damping
-the features use.
+``w . a = t_r a_fl - t_r a_fr - t_f a_rl + t_f a_rr`` is zero at every instant
+(``t_f``, ``t_r`` the half tracks; :meth:`features.preprocess.BodyGeometry.warp`;
+``a_fl - a_fr - a_rl + a_rr`` for equal tracks). Sensors with gains ``g_c``
+measure ``y_c = g_c a_c``, so the measured covariance has its near-null
+direction at ``h_c ~ w_c / g_c``: the eigenvector of the smallest eigenvalue
+gives all four gains up to one common factor. That factor cancels in every
+ratio, correlation, frequency and damping the features use.
 
 Why it matters: a +-3 % gain error per channel shifts the front/rear axle-force
 balance (:mod:`features.axle`) by about 0.15 dB, as much as a 10 % deflation;
@@ -30,8 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-WARP = np.array([1.0, -1.0, -1.0, 1.0])
-"""The corner pattern a rigid body cannot move in (fl, fr, rl, rr)."""
+from features.preprocess import BodyGeometry
 
 MAX_GAIN_RATIO = 1.5
 """Largest accepted ratio of the largest to the smallest estimated gain (-)."""
@@ -41,7 +40,7 @@ MAX_NULL_RATIO = 0.05
 it the constraint does not stand out from the body's motion and cannot be trusted."""
 
 
-def relative_gains(y: np.ndarray) -> np.ndarray | None:
+def relative_gains(y: np.ndarray, geometry: BodyGeometry | None = None) -> np.ndarray | None:
     """Estimate the four corner sensors' gains relative to their geometric mean.
 
     Parameters
@@ -49,6 +48,9 @@ def relative_gains(y: np.ndarray) -> np.ndarray | None:
     y : ndarray, shape (n, 4)
         Corner accelerations at fl, fr, rl, rr, band-limited to a band where the
         body is rigid and fully excited (the wheel band) (m/s^2).
+    geometry : BodyGeometry, optional
+        Where the sensors sit (the paper's car by default): the half tracks set
+        the constraint.
 
     Returns
     -------
@@ -64,7 +66,7 @@ def relative_gains(y: np.ndarray) -> np.ndarray | None:
     if not eigenvalues[1] > 0 or eigenvalues[0] > MAX_NULL_RATIO * eigenvalues[1]:
         return None
     with np.errstate(divide="ignore"):
-        gains = WARP / vectors[:, 0]
+        gains = (geometry or BodyGeometry()).warp() / vectors[:, 0]
     gains *= np.sign(np.sum(gains))
     if not np.all(np.isfinite(gains)) or np.any(gains <= 0):
         return None

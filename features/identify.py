@@ -183,7 +183,7 @@ def identify(
     acc : ndarray, shape (n, l)
         Accelerations (m/s^2), one column per channel (fl, fr, rl, rr for the car).
     fs_hz : float
-        Sample rate (Hz); must exceed twice every band's ``lowpass_hz`` (50 Hz for
+        Sample rate (Hz); must exceed twice every band's ``lowpass_hz`` (80 Hz for
         the default bands).
     method : {"cov", "data"}
         SSI-cov (default, fast) or SSI-data.
@@ -218,7 +218,8 @@ def identify(
     geometry = geometry or BodyGeometry()
     signals = [_band_signal(acc, fs_hz, band) for band in bands]
     rigid = rigid_band_index(bands, acc.shape[1])
-    gains = relative_gains(signals[rigid]) if self_calibrate and rigid is not None else None
+    calibrate = self_calibrate and rigid is not None
+    gains = relative_gains(signals[rigid], geometry) if calibrate else None
     if gains is not None:
         signals = [y / gains for y in signals]
     results = tuple(

@@ -122,6 +122,15 @@ class BodyGeometry:
         )
         return np.column_stack([np.ones(4), a, b])
 
+    def warp(self) -> np.ndarray:
+        """The corner pattern a rigid body cannot move in (fl, fr, rl, rr; -).
+
+        ``w = (t_r, -t_r, -t_f, t_f) / t_mean``, orthogonal to every column of
+        :meth:`corner_matrix`; ``(1, -1, -1, 1)`` for equal tracks.
+        """
+        tf, tr = self.half_track_front_m, self.half_track_rear_m
+        return np.array([tr, -tr, -tf, tf]) / (0.5 * (tf + tr))
+
     def _inertia(self) -> np.ndarray:
         return np.array([self.sprung_mass_kg, self.pitch_inertia_kgm2, self.roll_inertia_kgm2])
 
@@ -208,8 +217,9 @@ class Criteria:
         Cut-off of the average-linkage clustering distance
         ``|f_a - f_b| / max(f_a, f_b) + w (1 - MAC)`` (-).
     min_support : float
-        Fraction of the band's model orders a cluster must hold stable poles from
-        to be selected as a mode (-).
+        Fraction of the band's model orders a group must hold poles from to be
+        selected as a mode (-): stable poles for ``grouping="cluster"``, physical
+        ones for the pattern groupings.
     """
 
     tol_f: float = 0.05
@@ -260,10 +270,10 @@ class Band:
     criteria : Criteria
         Stabilization and selection tolerances of the band.
     grouping : {"cluster", "rigid_body", "wheel"}
-        How stable poles are grouped into modes: hierarchical clustering on
-        frequency and MAC, or (four corner channels only) by the rigid-body
-        pattern - heave, pitch or roll - that dominates each pole's shape (see
-        :func:`features.stabilization.stabilize`).
+        How poles are grouped into modes: hierarchical clustering of the stable
+        poles on frequency and MAC, or (four corner channels only) the physical
+        poles by the rigid-body pattern - heave, pitch or roll - or by the wheel
+        that dominates each pole's shape (see :func:`features.stabilization.stabilize`).
     wheel_space : bool
         Identify in wheel space (:meth:`BodyGeometry.to_wheel_space`, four corner
         channels only): SSI sees the three normalised generalised forces, and the
@@ -413,8 +423,9 @@ def anti_alias_fir(fs_in_hz: float, band: Band) -> np.ndarray:
     Returns
     -------
     ndarray
-        Odd-length, symmetric (linear-phase) taps, scaled by ``up`` as
-        :func:`scipy.signal.resample_poly` expects.
+        Odd-length, symmetric (linear-phase) taps of unit gain at DC;
+        :func:`scipy.signal.resample_poly` multiplies them by ``up`` itself, which
+        makes up for the zeros it inserts.
     """
     up, _ = resampling_ratio(fs_in_hz, band.fs_hz)
     fs_work = fs_in_hz * up
@@ -423,7 +434,7 @@ def anti_alias_fir(fs_in_hz: float, band: Band) -> np.ndarray:
     numtaps, beta = kaiserord(ANTI_ALIAS_ATTENUATION_DB, width)
     numtaps |= 1
     cutoff = (band.lowpass_hz + stop_hz) / 2
-    return up * firwin(numtaps, cutoff, window=("kaiser", beta), fs=fs_work)
+    return firwin(numtaps, cutoff, window=("kaiser", beta), fs=fs_work)
 
 
 def band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:

@@ -11,7 +11,7 @@ with a warning. Without a time column the sample rate must be given. Sampling
 must be uniform within 1 % jitter (jitter is resampled onto a uniform grid, with
 a warning); gaps, repeated or backward times, non-numeric, NaN or infinite cells,
 missing, constant or all-zero channels, records shorter than
-:data:`MIN_DURATION_S` and sample rates below :data:`MIN_FS_HZ` are refused with
+:data:`MIN_DURATION_S` and sample rates up to :data:`MIN_FS_HZ` are refused with
 one line naming the file and, where it can, the line and column.
 
 Example (what ``python -m generator simulate`` writes)::
@@ -37,11 +37,13 @@ from features.errors import RecordingError
 from features.io import atomic_path
 
 CHANNELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
-MIN_DURATION_S = 20.0
-"""Shortest record SSI is run on (s): 20 cycles of the 1.1 Hz bounce mode and 20x
-the 1 s block-row length of the body band."""
-MIN_FS_HZ = 50.0
-"""Lowest sample rate accepted (Hz): 2.5x the 20 Hz top of the wheel-hop band."""
+MIN_DURATION_S = 28.0
+"""Shortest record SSI is run on (s): the body band's 8 block rows at 10 Hz need
+``2 i + 4 (2 i l)`` = 272 samples of four channels, 27.2 s
+(:func:`features.identify.min_duration_s`), about 30 cycles of the 1.1 Hz bounce."""
+MIN_FS_HZ = 80.0
+"""Sample rates must exceed this (Hz): twice the 40 Hz low-pass of the wheel-hop band,
+whose axle-force statistics reach 35 Hz (:data:`features.axle.SPECTRAL_BANDS_HZ`)."""
 _JITTER_RTOL = 0.01
 UNITS = {"m/s2": 1.0, "g": 9.80665}
 """Accepted acceleration units and their factor to m/s^2."""
@@ -85,16 +87,17 @@ class Recording:
         """Check the data is fit for identification; raise :class:`RecordingError` if not.
 
         Refuses non-finite samples, records shorter than ``min_duration_s``, sample
-        rates below :data:`MIN_FS_HZ` and constant channels. Returns ``self``.
+        rates up to :data:`MIN_FS_HZ` and constant channels. Returns ``self``.
         """
         acc = self.acc
         where = self.source
         if acc.ndim != 2 or acc.shape[1] != len(CHANNELS):
             raise RecordingError(f"{where}: expected samples x 4 channels, got shape {acc.shape}")
-        if not (np.isfinite(self.fs_hz) and self.fs_hz >= MIN_FS_HZ):
+        if not (np.isfinite(self.fs_hz) and self.fs_hz > MIN_FS_HZ):
             raise RecordingError(
-                f"{where}: sample rate {self.fs_hz:g} Hz is too low for the wheel-hop band "
-                f"(6-20 Hz); at least {MIN_FS_HZ:g} Hz is needed"
+                f"{where}: sample rate {self.fs_hz:g} Hz is too low for the wheel-hop band, "
+                f"which keeps content up to {MIN_FS_HZ / 2:g} Hz: sample at more than "
+                f"{MIN_FS_HZ:g} Hz"
             )
         bad = ~np.isfinite(acc)
         if bad.any():

@@ -11,12 +11,17 @@ go through three steps:
 2. **Stability**: a pole is stable if a pole of the previous order agrees
    within the tolerances of :class:`Criteria` in frequency, damping ratio and
    MAC.
-3. **Clustering**: stable poles of all orders are grouped by hierarchical
-   clustering (average linkage) on ``d = |f_a - f_b| / max(f_a, f_b) + w (1 -
-   MAC(a, b))``; a cluster is a mode if it holds poles from enough orders (at
-   most ``band.n_modes`` clusters, the best supported). The mode's frequency
-   and damping ratio are the medians of its poles, its shape the mean of its
-   poles' phase-aligned shapes.
+3. **Grouping**, by the band's ``grouping``. ``"cluster"`` (the axle forces):
+   stable poles of all orders are grouped by hierarchical clustering (average
+   linkage) on ``d = |f_a - f_b| / max(f_a, f_b) + w (1 - MAC(a, b))``.
+   ``"rigid_body"`` and ``"wheel"`` (the body and wheel bands) group the
+   *physical* poles by the pattern that dominates their shape and then by
+   frequency density (:func:`_pattern_groups`): the heavily damped modes' poles
+   wander too much from one order to the next to pass the stability check
+   reliably, so there the stability flags only draw the diagram. A group is a
+   mode if it holds poles from enough orders (at most ``band.n_modes`` groups,
+   the best supported). The mode's frequency and damping ratio are the medians
+   of its poles, its shape the mean of its poles' phase-aligned shapes.
 
 :func:`plot_stabilization` draws the diagram of every band over the power
 spectral density of the band signal.
@@ -54,7 +59,8 @@ class Mode:
     shape : ndarray, shape (l,)
         Complex mode shape at the channels, largest-modulus entry 1 (-).
     n_poles : int
-        Number of stable poles in the cluster (-).
+        Number of poles in the group (-): stable poles for ``grouping="cluster"``,
+        physical ones (one per order) for the pattern groupings.
     f_spread_hz : float
         Standard deviation of the cluster's frequencies (Hz).
     zeta_spread : float

@@ -135,15 +135,17 @@ def feature_vector(analysis: Analysis) -> np.ndarray:
 
 
 def _axle_values(axle: AxleSummary | None) -> np.ndarray:
-    """The :data:`AXLE` and :data:`AXLE_BANDS` values, all NaN without an axle summary."""
-    if axle is None:
-        return np.full(len(AXLE) + len(AXLE_BANDS), np.nan)
+    """The :data:`AXLE` and :data:`AXLE_BANDS` values; without an axle summary NaN,
+    with the axle modes' ``found`` masks 0."""
+    modes = (None, None) if axle is None else (axle.front, axle.rear)
     per_axle = [
-        [0.0, np.nan, np.nan] if mode is None else [1.0, mode.f_hz, mode.zeta]
-        for mode in (axle.front, axle.rear)
+        [0.0, np.nan, np.nan] if mode is None else [1.0, mode.f_hz, mode.zeta] for mode in modes
     ]
-    whole = [axle.balance_db, axle.front_side, axle.rear_side]
-    return np.concatenate([whole, *per_axle, axle.bands.ravel()])
+    if axle is None:
+        whole, bands = np.full(3, np.nan), np.full(len(AXLE_BANDS), np.nan)
+    else:
+        whole, bands = [axle.balance_db, axle.front_side, axle.rear_side], axle.bands.ravel()
+    return np.concatenate([whole, *per_axle, bands])
 
 
 def extract_features(acc: np.ndarray, fs_hz: float, method: str = "cov") -> np.ndarray:

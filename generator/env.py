@@ -40,7 +40,7 @@ class TyreFaultEnv(gym.Env):
     ## Observation space
     ``observation="raw"`` (default): ``Box(-100, 100, (window, 4), float32)``, the
     body accelerations (m/s^2) at fl, fr, rl, rr, ``window = duration_s * fs_hz``
-    samples. ``observation="features"``: ``Box(-1e4, 1e4, (61,), float32)``, the
+    samples. ``observation="features"``: ``Box(-1e4, 1e4, (98,), float32)``, the
     SSI feature vector of :data:`features.vector.SCHEMA` with modes not found set
     to 0 (their ``found`` mask is 0).
 

@@ -15,7 +15,8 @@ from features.axle import (
     band_statistics,
 )
 from features.gains import relative_gains
-from features.preprocess import WHEEL, band_signal, remove_trend
+from features.preprocess import BODY, WHEEL, BodyGeometry, band_signal, remove_trend
+from features.vector import SCHEMA, feature_vector
 from generator import modes_by_label, presets, simulate_drive
 from generator.model import state_space
 
@@ -89,6 +90,19 @@ def test_relative_gains_are_recovered_and_divided_out():
     assert abs(raw - exact) > 0.1
 
 
+def test_exact_sensors_on_a_car_with_unequal_tracks_keep_unit_gains():
+    # With half tracks 0.76 m (front) and 0.72 m (rear) the rigid-body constraint
+    # is (t_r, -t_r, -t_f, t_f), not (1, -1, -1, 1): assuming equal tracks reads
+    # exact sensors as +-2.7 % gains. With the car's geometry they stay within the
+    # 0.2 % of the test above.
+    car = presets.paper().replace(half_track_front_m=0.76, half_track_rear_m=0.72)
+    geometry = BodyGeometry(half_track_front_m=0.76, half_track_rear_m=0.72)
+    drive = simulate_drive(car, duration_s=60, noise=0.01, seed=2)
+    y = band_signal(remove_trend(drive.acc), FS, WHEEL)
+    np.testing.assert_allclose(relative_gains(y, geometry), 1.0, rtol=2e-3)
+    assert np.max(np.abs(relative_gains(y) - 1.0)) > 0.02
+
+
 @pytest.mark.parametrize(
     "mangle",
     [
@@ -148,3 +162,15 @@ def test_band_statistics_match_scipy_welch_cross_spectra():
             ]
         )
     np.testing.assert_allclose(band_statistics(forces, FS), expected, rtol=1e-9, atol=1e-12)
+
+
+def test_without_a_wheel_band_the_axle_values_are_missing_and_masked():
+    # Only the body band: no rigid-body band, hence no axle forces and no gains.
+    # The axle modes' found masks must read 0 (not NaN), the values NaN.
+    drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=0)
+    analysis = analyse(drive.acc, FS, bands=(BODY,))
+    assert analysis.axle is None
+    values = dict(zip(SCHEMA.names, feature_vector(analysis), strict=True))
+    assert values["front_axle.found"] == 0.0 and values["rear_axle.found"] == 0.0
+    assert np.isnan(values["axle.balance_db"]) and np.isnan(values["axle_27_35hz.rear_side"])
+    assert np.isnan(values["gain_fl"])

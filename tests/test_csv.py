@@ -144,7 +144,7 @@ def test_jitter_within_one_percent_is_resampled_with_a_warning(clean, tmp_path):
         (lambda h, r: (h[:4], [x[:4] for x in r]), "missing channel column 'rr'"),
         (lambda h, r: (h, [[x[0], x[1], x[2], "0", x[4]] for x in r]), "column 'rl' is all zero"),
         (lambda h, r: (h, [[x[0], x[1], x[2], x[3], "0.5"] for x in r]), "column 'rr' is constant"),
-        (lambda h, r: (h, r[:2000]), "SSI needs at least 20 s"),
+        (lambda h, r: (h, r[:2000]), "SSI needs at least 28 s"),
         (
             lambda h, r: (h, [[repr(float(x[0]) * 5), *x[1:]] for x in r]),
             "too low for the wheel-hop",

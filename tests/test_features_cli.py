@@ -45,6 +45,6 @@ def test_table_and_data_method(cli, tmp_path):
 def test_bad_input_is_one_line(cli, tmp_path):
     assert_one_line_error(cli("-m", "features", "ssi", str(tmp_path / "none.csv")), "no such file")
     short = _drive(tmp_path, seconds=10.0)
-    assert_one_line_error(cli("-m", "features", "ssi", str(short)), "SSI needs at least 20 s")
+    assert_one_line_error(cli("-m", "features", "ssi", str(short)), "SSI needs at least 28 s")
     path = _drive(tmp_path)
     assert_one_line_error(cli("-m", "features", "ssi", str(path), "--method", "pca"), "--method")

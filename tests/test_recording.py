@@ -5,8 +5,12 @@ import gzip
 import numpy as np
 import pytest
 
+from features.analysis import analyse
 from features.errors import RecordingError
-from features.recording import Recording, read_recording, write_recording
+from features.identify import min_duration_s
+from features.preprocess import DEFAULT_BANDS
+from features.recording import MIN_DURATION_S, Recording, read_recording, write_recording
+from generator import presets, simulate_drive
 
 
 def _recording(n=6000, fs=200.0, seed=0):
@@ -54,10 +58,24 @@ def test_validation_refuses_bad_data(mutate, message):
 
 
 def test_validation_refuses_short_records_and_low_sample_rates():
-    with pytest.raises(RecordingError, match="SSI needs at least 20 s"):
+    with pytest.raises(RecordingError, match="SSI needs at least 28 s"):
         _recording(n=2000).validate()
+    with pytest.raises(RecordingError, match="SSI needs at least 28 s"):
+        _recording(n=5000).validate()  # 25 s: the body band's 8 block rows need 27.2 s
     with pytest.raises(RecordingError, match="too low for the wheel-hop band"):
         _recording(n=2000, fs=40.0).validate()
+    with pytest.raises(RecordingError, match="more than 80 Hz"):
+        _recording(n=4000, fs=80.0).validate()  # 50 s, but no room for the 40 Hz content
+
+
+def test_the_shortest_accepted_record_can_be_analysed():
+    # MIN_DURATION_S must cover every default band, or a record passes the
+    # loader and then fails in SSI.
+    needed = max(min_duration_s(band, 4) for band in DEFAULT_BANDS)
+    assert needed <= MIN_DURATION_S < needed + 1.0
+    drive = simulate_drive(presets.paper(), duration_s=MIN_DURATION_S, noise=0.01, seed=3)
+    rec = Recording(acc=drive.acc, fs_hz=drive.fs_hz).validate()
+    assert analyse(rec.acc, rec.fs_hz).axle is not None
 
 
 def test_reader_refuses_missing_channel_and_bad_time(tmp_path):

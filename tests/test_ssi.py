@@ -21,7 +21,7 @@ from scipy.signal import lfilter
 
 from features.errors import FeaturesError, IdentificationError
 from features.identify import identify
-from features.preprocess import BODY, WHEEL, Band, Criteria
+from features.preprocess import BODY, WHEEL, Band, Criteria, band_signal
 from features.ssi import ssi_cov, ssi_cov_from_correlations, ssi_data
 from features.stabilization import mac, plot_stabilization, span_mac
 
@@ -290,3 +290,17 @@ def test_wheel_band_finds_a_deflated_front_wheel_lowered() -> None:
     faulty = analyse(simulate_drive(faulty_params, duration_s=60.0, seed=1).acc, 200.0)
     f_ok, f_bad = healthy.by_label()["wheel_fl"].f_hz, faulty.by_label()["wheel_fl"].f_hz
     assert f_bad < 0.95 * f_ok
+
+
+@pytest.mark.parametrize("fs_hz", [200.0, 256.0, 500.0])
+@pytest.mark.parametrize("band", [BODY, WHEEL], ids=lambda b: b.name)
+def test_band_signal_keeps_the_amplitude_at_any_input_rate(band: Band, fs_hz: float) -> None:
+    # A sine inside the band must come out of band_signal with its amplitude,
+    # whatever the resampling ratio (200 -> 10 Hz is 1/20, 256 -> 10 Hz is 5/128,
+    # 500 -> 200 Hz is 2/5). Tolerance 1 %: the FIR ripple is far smaller and the
+    # Butterworth high-pass of the wheel band passes 12 Hz at 0.9999.
+    f_sine = 0.5 * (band.f_lo_hz + band.f_hi_hz)
+    t = np.arange(round(60 * fs_hz)) / fs_hz
+    y = band_signal(np.sin(2 * np.pi * f_sine * t)[:, None], fs_hz, band)
+    middle = y[y.shape[0] // 4 : 3 * y.shape[0] // 4, 0]
+    assert np.sqrt(2) * middle.std() == pytest.approx(1.0, rel=0.01)
