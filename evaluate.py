@@ -29,7 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from features.cli_support import ArgumentParser, UsageError, parse_corner_values, run_main
+from features.cli_support import (
+    ArgumentParser,
+    UsageError,
+    output_folder,
+    parse_corner_values,
+    run_main,
+    whole_number,
+)
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
@@ -209,26 +216,34 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--scale", help="per-channel factors, e.g. fl=0.31,fr=0.27,rl=0.28,rr=0.27")
     parser.add_argument("--modes", action="store_true", help="CSV mode: print the modal table")
     parser.add_argument(
-        "--episodes", type=int, default=TEST_EPISODES, help="default test split size"
+        "--episodes", type=whole_number(1), default=TEST_EPISODES, help="default test split size"
     )
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     parser.add_argument("--cache-dir", default=CACHE_DIR)
     args = parser.parse_args(argv)
     if args.csv and args.data:
         raise UsageError("give either --data or --csv, not both")
+    if args.fs is not None and not 0 < args.fs < np.inf:
+        raise UsageError(f"--fs must be a positive number of Hz, got {args.fs:g}")
     args.scale_factors = parse_corner_values([args.scale], "--scale") if args.scale else {}
+    for name, factor in args.scale_factors.items():
+        if not (np.isfinite(factor) and factor != 0):
+            raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
+    if args.report and not args.csv:
+        output_folder(args.report, "--report")
     return args
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     model = load_checkpoint(args.model)
-    baseline = ThresholdBaseline.load(Path(args.model).parent / "baseline.json")
+    baseline_path = Path(args.model).parent / "baseline.json"
     if args.csv:
         from models.recordings import diagnose_files
 
-        return diagnose_files(args, baseline if args.baseline else model, model)
-    return evaluate_datasets(args, model, baseline)
+        predictor = ThresholdBaseline.load(baseline_path) if args.baseline else model
+        return diagnose_files(args, predictor, model)
+    return evaluate_datasets(args, model, ThresholdBaseline.load(baseline_path))
 
 
 if __name__ == "__main__":

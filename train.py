@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from features.cli_support import ArgumentParser, UsageError, run_main
+from features.cli_support import ArgumentParser, UsageError, output_folder, run_main, whole_number
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
@@ -89,18 +89,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--val", help="validation dataset (.npz); default: generated and cached")
     parser.add_argument("--out-dir", default=OUT_DIR)
     parser.add_argument("--name", default=NAME, help="run name: writes OUT_DIR/NAME/")
-    parser.add_argument("--epochs", type=int, default=MAX_EPOCHS, help="maximum epochs")
-    parser.add_argument("--seed", type=int, default=SEED, help="seed of the network's training")
+    parser.add_argument("--epochs", type=whole_number(1), default=MAX_EPOCHS, help="maximum epochs")
+    parser.add_argument(
+        "--seed", type=whole_number(0), default=SEED, help="seed of the network's training"
+    )
     parser.add_argument("--device", default="cpu", help="cpu or cuda (if available)")
-    parser.add_argument("--train-episodes", type=int, default=TRAIN_EPISODES)
-    parser.add_argument("--val-episodes", type=int, default=VAL_EPISODES)
+    parser.add_argument("--train-episodes", type=whole_number(1), default=TRAIN_EPISODES)
+    parser.add_argument("--val-episodes", type=whole_number(1), default=VAL_EPISODES)
     parser.add_argument("--duration-s", type=float, default=DURATION_S)
     parser.add_argument("--fs", type=float, default=FS_HZ)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     parser.add_argument("--cache-dir", default=CACHE_DIR)
     args = parser.parse_args(argv)
-    if args.epochs < 1:
-        raise UsageError(f"--epochs must be at least 1, got {args.epochs}")
+    if not args.name or Path(args.name).name != args.name or args.name in (".", ".."):
+        raise UsageError(f"--name must be a plain folder name, got {args.name!r}")
+    output_folder(str(Path(args.out_dir) / args.name), "--out-dir/--name")
     if args.device not in ("cpu", "cuda"):
         raise UsageError(f"--device must be cpu or cuda, got {args.device!r}")
     if args.device == "cuda":

@@ -9,8 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from features.analysis import Analysis, analyse
-from features.cli_support import ArgumentParser, UsageError, run_main
-from features.errors import FeaturesError
+from features.cli_support import ArgumentParser, UsageError, output_folder, run_main, whole_number
+from features.errors import FeaturesError, IdentificationError
 from features.plots import plot_mode_shapes
 from features.recording import CHANNELS, read_recording
 from features.ssi import METHODS
@@ -27,6 +27,7 @@ def _parser() -> ArgumentParser:
     ssi.add_argument("--method", choices=METHODS, default="cov", help="SSI-cov or SSI-data")
     ssi.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ssi.add_argument("--plot-dir", help="write stabilization.png and mode_shapes.png here")
+    ssi.add_argument("--fs", type=float, help="sample rate (Hz) of a CSV without a time column")
     _study_parser(sub)
     return parser
 
@@ -43,19 +44,26 @@ def _study_parser(sub) -> None:
     study.add_argument(
         "--deflations", default="0,10,20,30,40", help="pressure losses in %%, comma-separated"
     )
-    study.add_argument("--seeds", type=int, default=d.seeds, help="drives per deflation")
+    study.add_argument(
+        "--seeds", type=whole_number(1), default=d.seeds, help="drives per deflation"
+    )
     study.add_argument("--speed-kmh", type=float, default=d.speed_kmh)
     study.add_argument("--road", default=d.road_class, help="ISO 8608 road class A-H")
     study.add_argument("--duration-s", type=float, default=d.duration_s, help="drive length (s)")
     study.add_argument(
-        "--workers", type=int, default=_cores(), help="worker processes (default: all cores)"
+        "--workers",
+        type=whole_number(1),
+        default=_cores(),
+        help="worker processes (default: all cores)",
     )
     study.add_argument("--report", default="study-report", help="output folder")
     study.add_argument("--preset", choices=sorted(presets.PRESETS), default=d.preset)
     study.add_argument("--noise", type=float, default=d.noise, help="noise std / channel RMS")
     study.add_argument("--fs", type=float, default=d.fs_hz, help="sample rate (Hz)")
     study.add_argument("--method", choices=METHODS, default=d.method, help="SSI-cov or SSI-data")
-    study.add_argument("--seed", type=int, default=d.seed, help="master seed of the roads")
+    study.add_argument(
+        "--seed", type=whole_number(0), default=d.seed, help="master seed of the roads"
+    )
     study.add_argument(
         "--sensitivity-durations",
         help="shorter record lengths (s) also analysed, for the sensitivity table "
@@ -98,8 +106,13 @@ def _print_table(analysis: Analysis) -> None:
 
 
 def _ssi(args) -> int:
-    recording = read_recording(args.recording)
-    analysis = analyse(recording.acc, recording.fs_hz, method=args.method)
+    if args.plot_dir:
+        output_folder(args.plot_dir, "--plot-dir")
+    recording = read_recording(args.recording, fs_hz=args.fs)
+    try:
+        analysis = analyse(recording.acc, recording.fs_hz, method=args.method)
+    except IdentificationError as exc:
+        raise IdentificationError(f"{recording.source}: {exc}") from None
     if args.plot_dir:
         folder = Path(args.plot_dir)
         plot_stabilization(analysis.identification, folder / "stabilization.png")
@@ -174,6 +187,7 @@ def _study(args) -> int:
         )
     except StudyError as exc:
         raise UsageError(str(exc)) from None
+    output_folder(args.report, "--report")
     total = config.seeds * len(config.deflations_pct)
     with tqdm(total=total, unit="drive", desc="study", file=sys.stderr) as bar:
         result = run_study(config, args.report, progress=bar.update)

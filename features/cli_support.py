@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import NoReturn
 
 
@@ -60,3 +62,46 @@ def parse_corner_values(items: Sequence[str], what: str) -> dict[str, float]:
             except ValueError:
                 raise UsageError(f"{what}: {value!r} is not a number (in {part!r})") from None
     return out
+
+
+def whole_number(minimum: int) -> Callable[[str], int]:
+    """An ``argparse`` type: an integer of at least ``minimum`` (seeds 0, counts 1)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _writable_folder(folder: Path, option: str, path: str) -> None:
+    ancestor = folder
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise UsageError(f"{option} {path}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: cannot write in {ancestor}")
+
+
+def output_file(path: str, option: str) -> Path:
+    """Check, before any work, that ``path`` can be written as a file (UsageError if not)."""
+    target = Path(path)
+    if target.is_dir():
+        raise UsageError(f"{option} {path}: is a folder; give a file name")
+    _writable_folder(target.parent, option, path)
+    return target
+
+
+def output_folder(path: str, option: str) -> Path:
+    """Check, before any work, that files can be written into folder ``path``."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise UsageError(f"{option} {path}: exists and is not a folder")
+    _writable_folder(target, option, path)
+    return target

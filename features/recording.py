@@ -45,6 +45,9 @@ MIN_FS_HZ = 80.0
 """Sample rates must exceed this (Hz): twice the 40 Hz low-pass of the wheel-hop band,
 whose axle-force statistics reach 35 Hz (:data:`features.axle.SPECTRAL_BANDS_HZ`)."""
 _JITTER_RTOL = 0.01
+_RATE_SNAP_RTOL = 1e-4
+MAX_ABS_M_S2 = 1e5
+"""Largest magnitude accepted (m/s^2, about 10,000 g): beyond it the units are wrong."""
 UNITS = {"m/s2": 1.0, "g": 9.80665}
 """Accepted acceleration units and their factor to m/s^2."""
 PLAUSIBLE_RMS_M_S2 = (0.01, 5.0)
@@ -86,8 +89,9 @@ class Recording:
     def validate(self, min_duration_s: float = MIN_DURATION_S) -> Recording:
         """Check the data is fit for identification; raise :class:`RecordingError` if not.
 
-        Refuses non-finite samples, records shorter than ``min_duration_s``, sample
-        rates up to :data:`MIN_FS_HZ` and constant channels. Returns ``self``.
+        Refuses non-finite samples, magnitudes above :data:`MAX_ABS_M_S2`, records
+        shorter than ``min_duration_s``, sample rates up to :data:`MIN_FS_HZ` and
+        constant channels. Returns ``self``.
         """
         acc = self.acc
         where = self.source
@@ -104,6 +108,12 @@ class Recording:
             row, col = np.argwhere(bad)[0]
             raise RecordingError(
                 f"{where}: non-finite value in channel {CHANNELS[col]} at sample {row}"
+            )
+        peak = float(np.max(np.abs(acc)))
+        if peak > MAX_ABS_M_S2:
+            raise RecordingError(
+                f"{where}: values up to {peak:.3g} m/s^2 are no body accelerations "
+                f"(limit {MAX_ABS_M_S2:g}): check the units (--units) and factors (--scale)"
             )
         if self.duration_s < min_duration_s:
             raise RecordingError(
@@ -194,8 +204,21 @@ def _uniform(
         warnings.append(
             f"sampling jitter up to {100 * deviation[worst]:.2f} %: resampled onto a uniform grid"
         )
-    # The time column carries ~12 significant digits: so does the rate derived from it.
-    return acc, float(f"{1.0 / dt:.9g}")
+    return acc, _snapped_rate(1.0 / dt)
+
+
+def _snapped_rate(rate_hz: float) -> float:
+    """A rate within :data:`_RATE_SNAP_RTOL` of a whole number of Hz, as that number.
+
+    The rate comes from rounded time stamps (milliseconds, or a few significant
+    digits of a large epoch time), so 300 Hz reads as 300.000003 Hz or 200 Hz as
+    199.9954 Hz; taken literally, such a rate has no small resampling ratio to the
+    bands' rates. Snapping changes every identified frequency by less than 0.01 %.
+    """
+    whole = round(rate_hz)
+    if whole > 0 and abs(rate_hz / whole - 1) <= _RATE_SNAP_RTOL:
+        return float(whole)
+    return float(f"{rate_hz:.9g}")
 
 
 def _magnitude_warning(acc: np.ndarray) -> str | None:
@@ -248,6 +271,8 @@ def read_recording(
         that does not follow the format.
     """
     path = Path(path)
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, not a recording file")
     if not path.is_file():
         raise RecordingError(f"{path}: no such file")
     if units not in UNITS:

@@ -6,7 +6,14 @@ import json
 import sys
 from collections.abc import Sequence
 
-from features.cli_support import ArgumentParser, UsageError, parse_corner_values, run_main
+from features.cli_support import (
+    ArgumentParser,
+    UsageError,
+    output_file,
+    parse_corner_values,
+    run_main,
+    whole_number,
+)
 from features.errors import FeaturesError
 from features.recording import Recording, write_recording
 from generator import presets
@@ -43,14 +50,16 @@ def _parser() -> ArgumentParser:
     sim.add_argument("--duration-s", type=float, default=120.0)
     sim.add_argument("--fs", type=float, default=200.0, help="sample rate (Hz)")
     sim.add_argument("--noise", type=float, default=0.0, help="noise std / channel RMS")
-    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--seed", type=whole_number(0), default=0)
     sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
 
     data = sub.add_parser("dataset", help="generate a dataset of randomised drives (.npz)")
-    data.add_argument("--episodes", type=int, required=True)
+    data.add_argument("--episodes", type=whole_number(1), required=True)
     data.add_argument("--out", required=True, help="output .npz, written atomically")
-    data.add_argument("--seed", type=int, required=True, help="master seed of the split")
-    data.add_argument("--workers", type=int, default=1)
+    data.add_argument(
+        "--seed", type=whole_number(0), required=True, help="master seed of the split"
+    )
+    data.add_argument("--workers", type=whole_number(1), default=1)
     data.add_argument("--duration-s", type=float, default=60.0)
     data.add_argument("--fs", type=float, default=200.0, help="sample rate (Hz)")
     data.add_argument("--store", choices=STORES, default="features")
@@ -80,6 +89,7 @@ def _modes(args) -> int:
 
 
 def _simulate(args) -> int:
+    output_file(args.out, "--out")
     drive = simulate_drive(
         _vehicle(args),
         speed_kmh=args.speed_kmh,
@@ -105,8 +115,9 @@ def _dataset(args) -> int:
         store=args.store,
         preset=args.preset,
     )
-    if args.workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    output_file(args.out, "--out")
+    if args.scheduler and args.backend != "dask":
+        raise UsageError("--scheduler needs --backend dask")
     with tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr) as bar:
         arrays = generate(
             config,

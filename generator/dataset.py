@@ -65,6 +65,10 @@ _SCENARIO_COLUMNS = (
 )
 
 
+MAX_WINDOW_SAMPLES = 2**21
+"""Most samples per episode window (about 2.9 h at 200 Hz; 32 MB per raw window)."""
+
+
 class DatasetError(ParameterError):
     """A dataset file is missing, unreadable or not what the caller needs."""
 
@@ -104,9 +108,15 @@ class DatasetConfig:
             raise ParameterError(f"store must be one of {', '.join(STORES)}, got {self.store!r}")
         if self.seed < 0:
             raise ParameterError(f"seed must be a non-negative integer, got {self.seed}")
-        if not (self.duration_s > 0 and self.fs_hz > 0):
+        if not (0 < self.duration_s < np.inf and 0 < self.fs_hz < np.inf):
             raise ParameterError(
-                f"duration_s and fs_hz must be positive, got {self.duration_s} and {self.fs_hz}"
+                f"duration_s and fs_hz must be positive and finite, got {self.duration_s} "
+                f"and {self.fs_hz}"
+            )
+        if self.duration_s * self.fs_hz > MAX_WINDOW_SAMPLES:
+            raise ParameterError(
+                f"a window of {self.duration_s:g} s at {self.fs_hz:g} Hz has more than "
+                f"{MAX_WINDOW_SAMPLES:,} samples: datasets hold drive segments, use shorter ones"
             )
         if self.store != "raw":
             shortest = shortest_record_s()
@@ -322,7 +332,11 @@ def load(path: str | os.PathLike[str]) -> Dataset:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise DatasetError(f"{path}: not a readable dataset (.npz) file ({exc})") from None
+        # numpy's own message may advise an unsafe pickle load: not for a foreign file.
+        raise DatasetError(
+            f"{path}: not a readable dataset (.npz) file ({type(exc).__name__}: damaged, "
+            "not an .npz, or holding Python objects)"
+        ) from None
     missing = [name for name in ("label", "deflation_pct", "meta") if name not in arrays]
     if missing:
         raise DatasetError(f"{path}: not a dataset of this project (missing {', '.join(missing)})")
@@ -330,6 +344,12 @@ def load(path: str | os.PathLike[str]) -> Dataset:
         meta = json.loads(str(arrays.pop("meta")))
     except json.JSONDecodeError:
         raise DatasetError(f"{path}: its metadata is not valid JSON") from None
+    if not isinstance(meta, dict) or not {"feature_schema", "config"} <= meta.keys():
+        raise DatasetError(f"{path}: its metadata lacks the feature schema or the config")
+    n = arrays["label"].shape[0] if arrays["label"].ndim else -1
+    ragged = [name for name, a in arrays.items() if a.ndim == 0 or a.shape[0] != n]
+    if ragged:
+        raise DatasetError(f"{path}: {', '.join(ragged)} do not hold one row per episode")
     return Dataset(arrays=arrays, meta=meta, path=str(path))
 
 

@@ -34,6 +34,8 @@ from generator.params import ParameterError
 from models.classifier import Standardiser, TyreFaultClassifier, TyreNet
 
 FORMAT = "tyre-ssi-checkpoint/1"
+REQUIRED_KEYS = ("state_dict", "standardiser", "feature_schema", "classes", "hyperparameters")
+"""What :func:`load_checkpoint` needs besides the format tag."""
 
 
 class CheckpointError(ParameterError):
@@ -75,8 +77,11 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a corrupted file can fail in any layer (zip, pickle, struct)
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise CheckpointError(f"{path}: not a readable checkpoint ({reason})") from None
+        # torch's own message may advise an unsafe full unpickling: not for a foreign file.
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint ({type(exc).__name__}: not a torch file, "
+            "damaged, or holding more than tensors and plain values)"
+        ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(
             f"{path}: not a checkpoint of this project (format {FORMAT} expected)"
@@ -96,6 +101,20 @@ def load_checkpoint(
         not ``schema`` (features made differently cannot be fed to it).
     """
     payload = read_checkpoint(path)
+    missing = [key for key in REQUIRED_KEYS if key not in payload]
+    if missing:
+        raise CheckpointError(f"{path}: damaged checkpoint (missing {', '.join(missing)})")
+    try:
+        return _rebuild(payload, path, schema, device)
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
+        raise CheckpointError(
+            f"{path}: damaged checkpoint ({type(exc).__name__}: {exc})".splitlines()[0]
+        ) from None
+
+
+def _rebuild(
+    payload: dict[str, Any], path: str | os.PathLike[str], schema: FeatureSchema, device: str
+) -> TyreFaultClassifier:
     stored = FeatureSchema.from_dict(payload["feature_schema"])
     if stored != schema:
         raise CheckpointError(
@@ -117,7 +136,10 @@ def load_checkpoint(
     except (RuntimeError, KeyError) as exc:
         raise CheckpointError(f"{path}: weights do not fit the network ({exc})") from None
     model.net_.to(device).eval()
-    model.alarm_threshold_ = payload.get("alarm_threshold")
+    threshold = payload.get("alarm_threshold")
+    if threshold is not None and not (isinstance(threshold, float) and 0 <= threshold <= 1):
+        raise ValueError(f"alarm_threshold must be None or a number in [0, 1], got {threshold!r}")
+    model.alarm_threshold_ = threshold
     model.config_ = payload.get("config", {})
     model.metrics_ = payload.get("metrics", {})
     return model

@@ -138,6 +138,7 @@ def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
             results.append(diagnose(recording, predictor, model))
         except (FeaturesError, OSError) as exc:
             message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            message = message.removeprefix(f"{path}: ")  # the file is named once, below
             results.append(
                 {
                     "file": str(path),

@@ -158,6 +158,7 @@ def test_refused_files_name_the_problem(model_path, clean, tmp_path, mutate, mes
     before = bad.read_bytes()
     result = run_cli("evaluate.py", "--model", str(model_path), "--csv", str(bad))
     assert_one_line_error(result, "bad.csv", message)
+    assert result.stderr.count("bad.csv") == 1  # named once
     assert bad.read_bytes() == before  # inputs are never modified
 
 
@@ -169,6 +170,27 @@ def test_one_bad_file_does_not_stop_the_others(model_path, clean, tmp_path):
     assert "no such file" in out[1]["error"]
     for key in ("file", "wheel", "deflation_pct", "probabilities", "modes", "warnings", "error"):
         assert key in out[0]
+
+
+def test_bad_options_name_the_option_and_a_model_alone_is_enough(model_path, clean, tmp_path):
+    for scale in ("fl=0", "rr=nan"):
+        result = run_cli(
+            "evaluate.py", "--model", str(model_path), "--csv", str(clean), "--scale", scale
+        )
+        assert_one_line_error(result, "--scale")
+    result = run_cli("evaluate.py", "--model", str(model_path), "--csv", str(clean), "--fs", "-5")
+    assert_one_line_error(result, "--fs")
+    # The classifier needs no baseline.json beside it (only --baseline does).
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    (alone / "model.pt").write_bytes(model_path.read_bytes())
+    result, out = _predict(alone / "model.pt", clean)
+    assert result.returncode == 0, result.stderr
+    assert out[0]["error"] is None
+    result = run_cli(
+        "evaluate.py", "--model", str(alone / "model.pt"), "--csv", str(clean), "--baseline"
+    )
+    assert_one_line_error(result, "baseline.json")
 
 
 def test_implausible_magnitude_warns_about_units(clean, tmp_path):

@@ -1,5 +1,7 @@
 """Dataset generation: reproducible whatever the workers, atomic, loadable, disjoint splits."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -84,6 +86,15 @@ def test_wrong_files_are_refused(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(DatasetError, match="not a dataset of this project"):
         load(tmp_path / "other.npz")
+    n = 3
+    arrays = {"label": np.zeros(n, int), "deflation_pct": np.zeros(n), "features": np.zeros((n, 2))}
+    np.savez(tmp_path / "nometa.npz", **arrays, meta=np.array(json.dumps({"config": {}})))
+    with pytest.raises(DatasetError, match="lacks the feature schema"):
+        load(tmp_path / "nometa.npz")
+    meta = np.array(json.dumps({"config": {}, "feature_schema": SCHEMA.to_dict()}))
+    np.savez(tmp_path / "ragged.npz", **{**arrays, "label": np.zeros(n - 1, int)}, meta=meta)
+    with pytest.raises(DatasetError, match="one row per episode"):
+        load(tmp_path / "ragged.npz")
 
 
 def test_cli_writes_a_dataset_and_refuses_bad_arguments(cli, tmp_path):
@@ -108,6 +119,9 @@ def test_cli_writes_a_dataset_and_refuses_bad_arguments(cli, tmp_path):
         "0",
     )
     assert_one_line_error(bad, "workers")
+    assert_one_line_error(cli(*args[:-2], "--duration-s", "inf", "--out", str(out)), "finite")
+    assert_one_line_error(cli(*args, "--out", str(out), "--scheduler", "tcp://x:1"), "--backend")
+    assert_one_line_error(cli(*args, "--out", str(tmp_path)), "--out", "is a folder")
 
 
 def test_dask_backend_matches_local_when_installed():

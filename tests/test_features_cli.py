@@ -48,3 +48,32 @@ def test_bad_input_is_one_line(cli, tmp_path):
     assert_one_line_error(cli("-m", "features", "ssi", str(short)), "SSI needs at least 28 s")
     path = _drive(tmp_path)
     assert_one_line_error(cli("-m", "features", "ssi", str(path), "--method", "pca"), "--method")
+    assert_one_line_error(cli("-m", "features", "ssi", str(tmp_path)), "is a directory")
+    huge = tmp_path / "huge.csv"
+    lines = path.read_text().splitlines()
+    time, *values = lines[5].split(",")
+    lines[5] = ",".join([time, "1e200", *values[1:]])
+    huge.write_text("\n".join(lines) + "\n")
+    assert_one_line_error(cli("-m", "features", "ssi", str(huge)), "huge.csv", "--units")
+    plot_dir_is_a_file = tmp_path / "plots"
+    plot_dir_is_a_file.write_text("x")
+    result = cli("-m", "features", "ssi", str(path), "--plot-dir", str(plot_dir_is_a_file))
+    assert_one_line_error(result, "--plot-dir")
+
+
+def test_rates_read_from_rounded_time_stamps_and_files_without_time(cli, tmp_path):
+    # 300 Hz written with 12-digit time stamps reads as 300.000003 Hz; taken
+    # literally it has no small resampling ratio to the bands' 10 and 200 Hz.
+    drive = simulate_drive(presets.paper(), duration_s=40.0, fs_hz=300.0, noise=0.01, seed=3)
+    path = tmp_path / "d300.csv"
+    write_recording(Recording(acc=drive.acc, fs_hz=300.0), path)
+    result = cli("-m", "features", "ssi", str(path), "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["fs"] == 300.0
+    # The same samples without the time column, with the rate given.
+    rows = [line.split(",", 1)[1] for line in path.read_text().splitlines()]
+    bare = tmp_path / "bare.csv"
+    bare.write_text("\n".join(rows) + "\n")
+    result = cli("-m", "features", "ssi", str(bare), "--fs", "300", "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["duration_s"] == drive.acc.shape[0] / 300.0

@@ -68,6 +68,8 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
         (["simulate", "--out", "x.csv", "--fs", "-5"], ["fs_hz"]),
         (["simulate", "--out", "x.csv", "--duration-s", "0"], ["duration_s"]),
         (["simulate", "--road", "A"], ["--out"]),
+        (["simulate", "--out", "x.csv", "--seed", "-1"], ["--seed", "at least 0"]),
+        (["simulate", "--out", "."], ["--out", "is a folder"]),
         (["launch"], ["launch"]),
     ],
 )

@@ -115,6 +115,17 @@ def test_bad_checkpoints_are_refused(tmp_path):
     other = FeatureSchema(version="ssi-modes/0", names=SCHEMA.names[:-1])
     with pytest.raises(CheckpointError, match="feature schema"):
         load_checkpoint(tmp_path / "m.pt", schema=other)
+    good = torch.load(tmp_path / "m.pt", weights_only=True)
+    damaged = [
+        ({k: v for k, v in good.items() if k != "standardiser"}, "missing standardiser"),
+        ({**good, "hyperparameters": {**good["hyperparameters"], "colour": 1}}, "colour"),
+        ({**good, "hyperparameters": {**good["hyperparameters"], "width": -3}}, "damaged"),
+        ({**good, "alarm_threshold": "high"}, "alarm_threshold"),
+    ]
+    for k, (payload, message) in enumerate(damaged):
+        torch.save(payload, tmp_path / f"d{k}.pt")
+        with pytest.raises(CheckpointError, match=message):
+            load_checkpoint(tmp_path / f"d{k}.pt")
 
 
 def test_metrics_bins_and_false_alarms():
@@ -216,3 +227,9 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
     )
     assert_one_line_error(cli("train.py", "--train", str(tmp_path / "missing.npz")), "no such file")
     assert_one_line_error(cli("train.py", "--epochs", "0"), "--epochs")
+    # Checked before any data are generated: these must fail at once.
+    assert_one_line_error(cli("train.py", "--name", "", timeout=60), "--name")
+    (tmp_path / "afile").write_text("x")
+    out_file = str(tmp_path / "afile")
+    assert_one_line_error(cli("train.py", "--out-dir", out_file, timeout=60), "--out-dir")
+    assert_one_line_error(cli("train.py", "--seed", "-1", timeout=60), "--seed")
