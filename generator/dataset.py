@@ -326,6 +326,8 @@ class Dataset:
 def load(path: str | os.PathLike[str]) -> Dataset:
     """Read a dataset file; a clear :class:`DatasetError` if it is not one."""
     path = Path(path)
+    if path.is_dir():
+        raise DatasetError(f"{path}: is a directory, not a file")
     if not path.is_file():
         raise DatasetError(f"{path}: no such file")
     try:

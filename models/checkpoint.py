@@ -72,6 +72,8 @@ def save_checkpoint(
 def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The raw checkpoint dict (weights-only load), or a clear :class:`CheckpointError`."""
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"{path}: is a directory, not a file")
     if not path.is_file():
         raise CheckpointError(f"{path}: no such file")
     try:

@@ -80,6 +80,8 @@ def test_splits_with_different_master_seeds_share_no_episode():
 def test_wrong_files_are_refused(tmp_path):
     with pytest.raises(DatasetError, match="no such file"):
         load(tmp_path / "missing.npz")
+    with pytest.raises(DatasetError, match="is a directory"):
+        load(tmp_path)
     (tmp_path / "bad.npz").write_text("not a zip")
     with pytest.raises(DatasetError, match="not a readable dataset"):
         load(tmp_path / "bad.npz")
