@@ -23,6 +23,7 @@ from features.preprocess import (
     BodyGeometry,
     Criteria,
     band_signal,
+    output_maps,
     remove_trend,
 )
 from features.ssi import METHODS, MIN_COLUMNS_PER_ROW, SsiResult, map_outputs, run_ssi
@@ -98,7 +99,7 @@ def rigid_band_index(bands: Sequence[Band], n_channels: int) -> int | None:
     """
     if n_channels != 4:
         return None
-    return next((k for k, band in enumerate(bands) if band.wheel_space), None)
+    return next((k for k, band in enumerate(bands) if band.space == "wheel"), None)
 
 
 def _validated(acc: np.ndarray, fs_hz: float, method: str) -> np.ndarray:
@@ -151,17 +152,17 @@ def _identify_band(
     criteria: Criteria | None,
     geometry: BodyGeometry,
 ) -> BandIdentification:
-    wheel_space = band.wheel_space and y.shape[1] == 4
+    maps = output_maps(band.space, geometry) if y.shape[1] == 4 else None
     ssi: SsiResult = run_ssi(
-        y @ geometry.to_wheel_space().T if wheel_space else y,
+        y if maps is None else y @ maps[0].T,
         band.fs_hz,
         method,
         band.block_rows(),
         band.orders,
         band.lag_offset() if method == "cov" else 0,
     )
-    if wheel_space:
-        ssi = map_outputs(ssi, geometry.from_wheel_space())
+    if maps is not None:
+        ssi = map_outputs(ssi, maps[1])
     return BandIdentification(
         band, band.fs_hz, y, ssi, stabilize(ssi, band, criteria, geometry=geometry)
     )

@@ -231,6 +231,30 @@ class Criteria:
     min_support: float = 0.3
 
 
+SPACES = ("corner", "wheel", "antisymmetric")
+"""Output spaces a band can be identified in (:attr:`Band.space`)."""
+RIGID_BODY_PATTERN_NAMES = ("heave", "pitch", "roll")
+"""The rigid-body patterns a body mode can follow (``"warp"`` is no rigid-body motion)."""
+ANTISYMMETRIC = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+"""``P`` (4 x 2): the corner accelerations (fl, fr, rl, rr) of the front and rear
+left-right half-differences ``(a_fl - a_fr) / 2`` and ``(a_rl - a_rr) / 2``. For a
+car symmetric left to right these see the roll and none of the heave and pitch,
+whatever the road; the corner correlations would also hold the sampling noise
+of the cross-correlations between the two groups of modes."""
+
+
+def output_maps(space: str, geometry: BodyGeometry) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(W, P)``: corner accelerations to a band's SSI outputs and back (``W P = I``).
+
+    None for ``space="corner"`` (identified as they are).
+    """
+    if space == "wheel":
+        return geometry.to_wheel_space(), geometry.from_wheel_space()
+    if space == "antisymmetric":
+        return np.linalg.pinv(ANTISYMMETRIC), ANTISYMMETRIC
+    return None
+
+
 @dataclass(frozen=True)
 class Band:
     """A frequency band identified on its own, with its pre-processing and SSI settings.
@@ -274,10 +298,16 @@ class Band:
         poles on frequency and MAC, or (four corner channels only) the physical
         poles by the rigid-body pattern - heave, pitch or roll - or by the wheel
         that dominates each pole's shape (see :func:`features.stabilization.stabilize`).
-    wheel_space : bool
-        Identify in wheel space (:meth:`BodyGeometry.to_wheel_space`, four corner
-        channels only): SSI sees the three normalised generalised forces, and the
-        models are mapped back to the corners.
+    space : {"corner", "wheel", "antisymmetric"}
+        Outputs SSI sees (four corner channels only; other channel counts are
+        identified as they are): the corners themselves; wheel space
+        (:meth:`BodyGeometry.to_wheel_space`), the three normalised generalised
+        suspension forces; or the left-right differences of each axle
+        (:data:`ANTISYMMETRIC`), which hold the roll but none of the heave and
+        pitch. The models are mapped back to the corners (:func:`output_maps`).
+    patterns : tuple of str
+        Rigid-body patterns (``"heave"``, ``"pitch"``, ``"roll"``) a
+        ``grouping="rigid_body"`` band looks for.
     """
 
     name: str
@@ -292,7 +322,8 @@ class Band:
     n_modes: int
     criteria: Criteria = Criteria()
     grouping: str = "cluster"
-    wheel_space: bool = False
+    space: str = "corner"
+    patterns: tuple[str, ...] = RIGID_BODY_PATTERN_NAMES
 
     def __post_init__(self) -> None:
         if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
@@ -301,6 +332,10 @@ class Band:
             )
         if self.highpass_hz is not None and not 0 < self.highpass_hz < self.f_lo_hz:
             raise ValueError(f"band {self.name!r}: need 0 < highpass_hz < f_lo_hz")
+        if self.space not in SPACES:
+            raise ValueError(f"band {self.name!r}: space must be one of {SPACES}")
+        if not set(self.patterns) <= set(RIGID_BODY_PATTERN_NAMES):
+            raise ValueError(f"band {self.name!r}: patterns must be in {RIGID_BODY_PATTERN_NAMES}")
         if not self.orders or min(self.orders) < 1 or list(self.orders) != sorted(self.orders):
             raise ValueError(f"band {self.name!r}: orders must be positive and ascending")
 
@@ -323,11 +358,13 @@ BODY = Band(
     block_rows_s=0.8,
     lag_offset_s=0.0,
     orders=tuple(range(4, 29, 2)),
-    n_modes=3,
+    n_modes=2,
     criteria=Criteria(cluster_distance=0.05),
     grouping="rigid_body",
+    patterns=("heave", "pitch"),
 )
-"""Body modes (bounce, pitch, roll) of a passenger car, 0.5-3 Hz.
+"""Bounce and pitch of a passenger car, 0.5-3 Hz, in the corner channels (the roll
+comes from :data:`ROLL`, the same signal seen through its left-right differences).
 
 Decimated to 10 Hz (FIR pass band to 3.5 Hz, stop band from 5 Hz, so the
 wheel hop near 11 Hz cannot alias into the band). Block rows 0.8 s (8 rows):
@@ -337,7 +374,7 @@ of a 120 s record (about 3 % of ``R_0`` per lag); longer block rows only add
 noise (2 s broke every open tool tried). Orders 4-28: three modes need 6
 states, the rest models the wheelbase delay and the wheel-hop skirt; the
 Toeplitz matrix (32 x 32) allows up to 28. The selection window ends at 3 Hz,
-below the FIR edge.
+below the FIR edge. Poles are grouped by their heave or pitch pattern.
 """
 
 WHEEL = Band(
@@ -353,7 +390,7 @@ WHEEL = Band(
     n_modes=4,
     criteria=Criteria(min_support=0.2),
     grouping="wheel",
-    wheel_space=True,
+    space="wheel",
 )
 """Wheel-hop modes of a passenger car, 6-20 Hz.
 
@@ -365,7 +402,7 @@ and the lags stay below the 0.25 s wheelbase delay at 40 km/h. Orders 8-60 in
 steps of 4: two near-degenerate pairs need 8 states; the delayed rear input
 needs many more (with exact correlations the pairs converge from about order 30).
 
-Identified in wheel space (``wheel_space=True``, :meth:`BodyGeometry.to_wheel_space`)
+Identified in wheel space (``space="wheel"``, :meth:`BodyGeometry.to_wheel_space`)
 and grouped by wheel (``grouping="wheel"``): see the module docstring. A wheel's
 mode needs poles from 20 % of the orders (``min_support=0.2``): a deflated
 wheel's mode, split from its partner, is supported by fewer orders than the
@@ -374,7 +411,36 @@ deflated wheel in 83 % of the drives, 0.2 in 96-100 %;
 ``benchmarks/wheel_detection.py``).
 """
 
-DEFAULT_BANDS: tuple[Band, ...] = (BODY, WHEEL)
+ROLL = Band(
+    name="body",
+    f_lo_hz=BODY.f_lo_hz,
+    f_hi_hz=BODY.f_hi_hz,
+    fs_hz=BODY.fs_hz,
+    lowpass_hz=BODY.lowpass_hz,
+    highpass_hz=None,
+    block_rows_s=BODY.block_rows_s,
+    lag_offset_s=0.0,
+    orders=tuple(range(2, 15, 2)),
+    n_modes=1,
+    criteria=BODY.criteria,
+    grouping="rigid_body",
+    space="antisymmetric",
+    patterns=("roll",),
+)
+"""The roll mode, from the body band's signal seen through its left-right
+differences (:data:`ANTISYMMETRIC`), orders 2-14 (two channels and 8 block rows
+allow 14).
+
+In the corner channels the roll (1.6 Hz, zeta 0.31 on the paper's car) lies in
+the skirts of the stronger bounce and pitch; at 40 km/h the left and right
+tracks are still largely coherent there, so the roll is weakly excited, and
+corner-space SSI found it in 70-75 % of 120 s drives (MAC 0.85). The
+differences hold no heave or pitch: on 40 drives of 120 s the roll was found in
+all of them, with the same frequency error (8.0 % median against 8.7 %) and a
+smaller damping error (27 % against 38 %). Its band name is ``body``: its
+mode is a body mode."""
+
+DEFAULT_BANDS: tuple[Band, ...] = (BODY, ROLL, WHEEL)
 
 
 def remove_trend(acc: np.ndarray) -> np.ndarray:

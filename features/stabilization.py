@@ -40,7 +40,7 @@ from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
 from features.io import atomic_path
-from features.preprocess import Band, BodyGeometry, Criteria
+from features.preprocess import RIGID_BODY_PATTERN_NAMES, Band, BodyGeometry, Criteria
 from features.ssi import SsiResult
 
 
@@ -283,7 +283,7 @@ def rigid_body_shares(shapes: np.ndarray) -> np.ndarray:
 def _pattern_groups(
     candidates: np.ndarray,
     dominant: np.ndarray,
-    n_patterns: int,
+    patterns: Sequence[int],
     window: float,
     order: np.ndarray,
     f_hz: np.ndarray,
@@ -299,7 +299,7 @@ def _pattern_groups(
     ``min_orders`` orders.
     """
     groups = []
-    for pattern in range(n_patterns):
+    for pattern in patterns:
         members = candidates[dominant == pattern]
         if members.size == 0:
             continue
@@ -320,7 +320,12 @@ def _pattern_groups(
 
 
 def _rigid_body_groups(
-    candidates: np.ndarray, order: np.ndarray, f_hz: np.ndarray, shapes: np.ndarray, min_orders: int
+    candidates: np.ndarray,
+    order: np.ndarray,
+    f_hz: np.ndarray,
+    shapes: np.ndarray,
+    min_orders: int,
+    patterns: Sequence[str],
 ) -> list[np.ndarray]:
     """Group poles by the rigid-body pattern that dominates their shape.
 
@@ -328,11 +333,12 @@ def _rigid_body_groups(
     order to the next, more than frequency clustering tolerates, but its shape
     keeps its pattern: heave (all corners in phase), pitch (front against rear)
     or roll (left against right). Each pattern's mode is the density mode of
-    :func:`_pattern_groups` within :data:`RIGID_BODY_WINDOW`. Poles dominated by
-    warp, which a rigid body cannot do, are dropped.
+    :func:`_pattern_groups` within :data:`RIGID_BODY_WINDOW`, for the ``patterns``
+    asked for. Poles dominated by warp, which a rigid body cannot do, are dropped.
     """
     dominant = np.argmax(rigid_body_shares(shapes[candidates]), axis=1)
-    return _pattern_groups(candidates, dominant, 3, RIGID_BODY_WINDOW, order, f_hz, min_orders)
+    wanted = [RIGID_BODY_PATTERN_NAMES.index(p) for p in patterns]
+    return _pattern_groups(candidates, dominant, wanted, RIGID_BODY_WINDOW, order, f_hz, min_orders)
 
 
 WHEEL_WINDOW = 0.04
@@ -383,7 +389,7 @@ def _wheel_groups(
     if candidates.size == 0:
         return []
     dominant = np.argmax(wheel_scores(shapes[candidates], geometry), axis=1)
-    return _pattern_groups(candidates, dominant, 4, WHEEL_WINDOW, order, f_hz, min_orders)
+    return _pattern_groups(candidates, dominant, range(4), WHEEL_WINDOW, order, f_hz, min_orders)
 
 
 def stabilize(
@@ -420,7 +426,9 @@ def stabilize(
     stable = _stable_flags(order, f_hz, zeta, shapes, physical, criteria)
     min_orders = max(2, int(np.ceil(criteria.min_support * len(ssi.models))))
     if band.grouping == "rigid_body" and shapes.shape[1] == 4:
-        groups = _rigid_body_groups(np.flatnonzero(physical), order, f_hz, shapes, min_orders)
+        groups = _rigid_body_groups(
+            np.flatnonzero(physical), order, f_hz, shapes, min_orders, band.patterns
+        )
     elif band.grouping == "wheel" and shapes.shape[1] == 4:
         groups = _wheel_groups(
             np.flatnonzero(physical), order, f_hz, shapes, min_orders, geometry or BodyGeometry()
@@ -520,7 +528,8 @@ def _plot_band(ax, view: BandView) -> None:
     ax.set_xlim(0, f_psd[in_view].max())
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("model order (-)")
-    ax.set_title(f"{st.band.name} band, {view.fs_hz:g} Hz")
+    space = "" if st.band.space == "corner" else f", {st.band.space} space"
+    ax.set_title(f"{st.band.name} band{space}, {view.fs_hz:g} Hz")
     ax.legend(loc="lower right", fontsize=7)
 
 

@@ -21,9 +21,10 @@ from scipy.signal import lfilter
 
 from features.errors import FeaturesError, IdentificationError
 from features.identify import identify
-from features.preprocess import BODY, WHEEL, Band, Criteria, band_signal
+from features.preprocess import BODY, ROLL, WHEEL, Band, Criteria, band_signal
 from features.ssi import ssi_cov, ssi_cov_from_correlations, ssi_data
-from features.stabilization import mac, plot_stabilization, span_mac
+from features.stabilization import mac, plot_stabilization, rigid_body_shares, span_mac
+from generator import modes_by_label, presets, simulate_drive
 
 MASSES_KG = np.array([2.0, 1.5, 1.0])
 SPRINGS_N_PER_M = np.array([300.0, 400.0, 300.0])
@@ -304,3 +305,22 @@ def test_band_signal_keeps_the_amplitude_at_any_input_rate(band: Band, fs_hz: fl
     y = band_signal(np.sin(2 * np.pi * f_sine * t)[:, None], fs_hz, band)
     middle = y[y.shape[0] // 4 : 3 * y.shape[0] // 4, 0]
     assert np.sqrt(2) * middle.std() == pytest.approx(1.0, rel=0.01)
+
+
+def test_roll_is_found_in_the_left_right_differences() -> None:
+    # In the corner channels corner-space SSI found the weakly excited, heavily
+    # damped roll (1.63 Hz, zeta 0.31) in 70-75 % of 120 s drives at 40 km/h; in
+    # the left-right differences (ROLL, antisymmetric space) in 40 of 40, median
+    # frequency error 8 %. Required here: 9 of 10 drives, median error below 15 %,
+    # every shape a pure roll (the differences hold no heave or pitch).
+    truth = modes_by_label(presets.paper())["roll"]
+    errors = []
+    for seed in range(10):
+        acc = simulate_drive(presets.paper(), duration_s=120, noise=0.01, seed=seed).acc
+        modes = identify(acc, 200.0, bands=(ROLL,)).modes
+        assert len(modes) <= 1
+        if modes:
+            assert rigid_body_shares(modes[0].shape)[0, 2] > 0.95
+            errors.append(abs(modes[0].f_hz / truth.f_hz - 1))
+    assert len(errors) >= 9
+    assert np.median(errors) < 0.15
