@@ -3,8 +3,8 @@
 Times :func:`features.identify.identify` (detrending, band pre-processing, SSI-cov
 over all orders, stabilization and mode selection) on a 120 s, 200 Hz,
 four-channel drive of the ``paper`` vehicle, on one thread, as the median of
-several runs: both bands together (target: <= 30 ms per record) and each band
-alone.
+several runs: all bands together (target: <= 30 ms per record) and each band
+alone (the body band with its left-right differences, where the roll is found).
 
 If ``pyoma2`` (PyPI ``pyoma-2``) is importable, its SSI-cov plus its automatic
 hierarchical clustering run on the same record, band by band with our settings
@@ -29,9 +29,12 @@ import numpy as np
 from _common import median_seconds
 
 from features.identify import identify
-from features.preprocess import BODY, WHEEL, Band
+from features.preprocess import BODY, ROLL, WHEEL, Band
 from generator import modal_analysis, presets, simulate_drive
 
+OUR_BANDS = {"body": (BODY, ROLL), "wheel": (WHEEL,)}
+"""What we identify for each band pyOMA2 gets: the body band's signal also through its
+left-right differences (the roll)."""
 BAND_LABELS = {
     "body": ("bounce", "pitch", "roll"),
     "wheel": ("wheel_fl", "wheel_rl"),
@@ -136,13 +139,13 @@ def main() -> None:
         f"seed 0; errors: {args.seeds} seeds (found within 5 %, median |df|/|dzeta|)"
     )
     both_ms = median_ms(lambda: identify(acc, fs, method="cov"), args.repeats)
-    print(f"features.identify (SSI-cov, both bands): {both_ms:.1f} ms per record (target 30 ms)")
+    print(f"features.identify (SSI-cov, all bands): {both_ms:.1f} ms per record (target 30 ms)")
     have_pyoma2 = importlib.util.find_spec("pyoma2") is not None
     if not have_pyoma2:
         print("pyOMA2 comparison skipped: pyoma2 is not importable (pip install pyoma-2)")
 
     def ours(record: np.ndarray, fs_hz: float, band: Band) -> tuple[np.ndarray, np.ndarray]:
-        modes = identify(record, fs_hz, bands=(band,)).modes
+        modes = identify(record, fs_hz, bands=OUR_BANDS[band.name]).modes
         return np.array([m.f_hz for m in modes]), np.array([m.zeta for m in modes])
 
     tools = {"ours": ours, "pyOMA2": pyoma2_band} if have_pyoma2 else {"ours": ours}

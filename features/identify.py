@@ -217,7 +217,13 @@ def identify(
     """
     acc = remove_trend(_validated(acc, fs_hz, method))
     geometry = geometry or BodyGeometry()
-    signals = [_band_signal(acc, fs_hz, band) for band in bands]
+    # Bands that differ only in how they look at the signal (e.g. BODY and ROLL) share it.
+    prepared: dict[tuple[float, float, float | None], np.ndarray] = {}
+    for band in bands:
+        key = (band.fs_hz, band.lowpass_hz, band.highpass_hz)
+        if key not in prepared:
+            prepared[key] = _band_signal(acc, fs_hz, band)
+    signals = [prepared[(b.fs_hz, b.lowpass_hz, b.highpass_hz)] for b in bands]
     rigid = rigid_band_index(bands, acc.shape[1])
     calibrate = self_calibrate and rigid is not None
     gains = relative_gains(signals[rigid], geometry) if calibrate else None

@@ -21,12 +21,14 @@ Architecture and choices
   ``class_balance`` (the healthy class is rarer than all faults together), plus
   ``deflation_weight`` x Huber loss of the deflation in units of 10 %.
 - Decision: a fault is declared when ``1 - p(none)`` exceeds a threshold set on
-  the validation split so that ``false_alarm_budget`` (2 %) of its healthy drives
-  raise an alarm, the false-alarm target of the issue and of the industry's
-  position (false alarms erode trust in a warning lamp). On the default test split
-  this costs 0.007 in macro-F1 against the most-probable-class rule (0.964 at
-  1.1 % false alarms, against 0.971 at 5.0 %); ``false_alarm_budget=None``
-  restores that rule.
+  the validation split so that ``false_alarm_budget`` (1 %) of its healthy drives
+  raise an alarm. The target is at most 2 % false alarms (the issue's, and the
+  industry's position: false alarms erode trust in a warning lamp); the budget
+  is half of it because the quantile comes from about 200 healthy validation
+  drives, whose binomial spread at 2 % is +-1 point: a 2 % budget met the target
+  on one training run (1.1 % on the test split) and missed it on the next (2.2 %,
+  4 of 181 healthy drives). ``false_alarm_budget=None`` restores the
+  most-probable-class rule (more detections, about 5 % false alarms).
 - Training: AdamW, mini-batches, early stopping on the validation loss with
   ``patience`` epochs and the best weights restored. All randomness (weight
   initialisation, shuffling, dropout, the internal validation split) comes from
@@ -104,7 +106,7 @@ class Hyperparameters:
     deflation_weight: float = 1.0
     class_balance: bool = True
     val_fraction: float = 0.15
-    false_alarm_budget: float | None = 0.02
+    false_alarm_budget: float | None = 0.01
     seed: int = 0
 
 
