@@ -42,7 +42,10 @@ of the record (geometric mean 1; NaN when the rigid-body self-calibration of
 
 A mode that was not found has ``found = 0`` and NaN in its other values:
 consumers impute (the models use the training mean) and keep the mask as an
-input. Version ``ssi-modes/2`` appended the axle values and the gains to ``ssi-modes/1``.
+input. Version ``ssi-modes/2`` appended the axle values and the gains to
+``ssi-modes/1``; ``ssi-modes/3`` has the same names, with the roll identified in
+the left-right differences of the body band (:data:`features.preprocess.ROLL`)
+and band signals of the right amplitude at rates that are not a multiple of 10 Hz.
 
 :data:`SCHEMA` (version + names) is stored with every dataset and checkpoint;
 a model refuses features of another schema.
@@ -98,7 +101,7 @@ class FeatureSchema:
 
 
 SCHEMA = FeatureSchema(
-    version="ssi-modes/2",
+    version="ssi-modes/3",
     names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE)
     + RECORD_LEVEL
     + AXLE
