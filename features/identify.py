@@ -219,11 +219,12 @@ def identify(
     geometry = geometry or BodyGeometry()
     # Bands that differ only in how they look at the signal (e.g. BODY and ROLL) share it.
     prepared: dict[tuple[float, float, float | None], np.ndarray] = {}
+    signals = []
     for band in bands:
         key = (band.fs_hz, band.lowpass_hz, band.highpass_hz)
         if key not in prepared:
             prepared[key] = _band_signal(acc, fs_hz, band)
-    signals = [prepared[(b.fs_hz, b.lowpass_hz, b.highpass_hz)] for b in bands]
+        signals.append(prepared[key])
     rigid = rigid_band_index(bands, acc.shape[1])
     calibrate = self_calibrate and rigid is not None
     gains = relative_gains(signals[rigid], geometry) if calibrate else None
