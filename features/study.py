@@ -1372,25 +1372,30 @@ def _stabilization_panel(
 def plot_stabilization_cases(result: StudyResult, path: Path) -> Path:
     """Figure 5 analogue: stabilization diagrams of drive 0 at the chosen deflations.
 
-    Rows are the deflations, columns the body and wheel-hop bands; selected modes
+    Rows are the deflations, columns the bands (body, its left-right differences
+    where the roll is found, wheel hop); selected modes
     red (listed with their labels), the model's damped poles dotted black, the
     band signal's mean PSD grey behind (right axis, (m/s^2)^2/Hz).
     """
     plt = _pyplot()
     cfg = result.config
     cases = sorted(result.stabilization)
-    fig, axes = plt.subplots(len(cases), 2, figsize=(10, 2.5 * len(cases) + 0.9), squeeze=False)
+    n_bands = len(result.stabilization[cases[0]].identification.bands)
+    fig, axes = plt.subplots(
+        len(cases), n_bands, figsize=(5 * n_bands, 2.5 * len(cases) + 0.9), squeeze=False
+    )
     limits = {"body": (0.0, 3.5), "wheel": (6.0, 16.0)}
     for i, d in enumerate(cases):
         analysis = result.stabilization[d]
         model = model_modes(cfg.vehicle(d), cfg.road, cfg.fs_hz, cfg.duration_s, cfg.noise)
-        for j, band in enumerate(analysis.identification.bands[:2]):
+        for j, band in enumerate(analysis.identification.bands):
             ax = axes[i, j]
             xlim = limits.get(band.band.name, (band.band.f_lo_hz, band.band.f_hi_hz))
             _stabilization_panel(ax, band, analysis, model, xlim)
             state = "healthy" if d == 0 else f"{cfg.wheel} -{d:g} %"
+            space = "" if band.band.space == "corner" else f" ({band.band.space} space)"
             ax.set_title(
-                f"{cfg.pressure_bar(d):.2f} bar ({state}): {band.band.name} band",
+                f"{cfg.pressure_bar(d):.2f} bar ({state}): {band.band.name} band{space}",
                 fontsize=8,
                 loc="left",
             )
