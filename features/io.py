@@ -40,3 +40,13 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def existing_file(path: str | os.PathLike[str], error: type[Exception]) -> Path:
+    """``path`` as a Path if it is a file; otherwise raise ``error`` naming it (one line)."""
+    path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: is a directory, not a file")
+    if not path.is_file():
+        raise error(f"{path}: no such file")
+    return path

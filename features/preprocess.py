@@ -68,7 +68,7 @@ skip the first lags (``lag_offset_s``; see :class:`Band`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 
 import numpy as np
@@ -343,6 +343,10 @@ class Band:
         """Number of block rows ``i`` at the band's sample rate (-)."""
         return max(2, round(self.block_rows_s * self.fs_hz))
 
+    def title(self) -> str:
+        """``"body band"``, or with its space: ``"body band (antisymmetric space)"``."""
+        return f"{self.name} band" + ("" if self.space == "corner" else f" ({self.space} space)")
+
     def lag_offset(self) -> int:
         """Number of skipped lags ``k0`` at the band's sample rate (-)."""
         return round(self.lag_offset_s * self.fs_hz)
@@ -411,19 +415,10 @@ deflated wheel in 83 % of the drives, 0.2 in 96-100 %;
 ``benchmarks/wheel_detection.py``).
 """
 
-ROLL = Band(
-    name="body",
-    f_lo_hz=BODY.f_lo_hz,
-    f_hi_hz=BODY.f_hi_hz,
-    fs_hz=BODY.fs_hz,
-    lowpass_hz=BODY.lowpass_hz,
-    highpass_hz=None,
-    block_rows_s=BODY.block_rows_s,
-    lag_offset_s=0.0,
+ROLL = replace(
+    BODY,
     orders=tuple(range(2, 15, 2)),
     n_modes=1,
-    criteria=BODY.criteria,
-    grouping="rigid_body",
     space="antisymmetric",
     patterns=("roll",),
 )

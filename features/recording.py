@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from features.errors import RecordingError
-from features.io import atomic_path
+from features.io import atomic_path, existing_file
 
 CHANNELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 MIN_DURATION_S = 28.0
@@ -270,11 +270,7 @@ def read_recording(
         One line naming the file, and the line or column where it can, for anything
         that does not follow the format.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory, not a recording file")
-    if not path.is_file():
-        raise RecordingError(f"{path}: no such file")
+    path = existing_file(path, RecordingError)
     if units not in UNITS:
         raise RecordingError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
     lines = _open_text(path).splitlines()

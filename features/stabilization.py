@@ -528,8 +528,7 @@ def _plot_band(ax, view: BandView) -> None:
     ax.set_xlim(0, f_psd[in_view].max())
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("model order (-)")
-    space = "" if st.band.space == "corner" else f", {st.band.space} space"
-    ax.set_title(f"{st.band.name} band{space}, {view.fs_hz:g} Hz")
+    ax.set_title(f"{st.band.title()}, {view.fs_hz:g} Hz")
     ax.legend(loc="lower right", fontsize=7)
 
 

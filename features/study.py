@@ -1393,9 +1393,8 @@ def plot_stabilization_cases(result: StudyResult, path: Path) -> Path:
             xlim = limits.get(band.band.name, (band.band.f_lo_hz, band.band.f_hi_hz))
             _stabilization_panel(ax, band, analysis, model, xlim)
             state = "healthy" if d == 0 else f"{cfg.wheel} -{d:g} %"
-            space = "" if band.band.space == "corner" else f" ({band.band.space} space)"
             ax.set_title(
-                f"{cfg.pressure_bar(d):.2f} bar ({state}): {band.band.name} band{space}",
+                f"{cfg.pressure_bar(d):.2f} bar ({state}): {band.band.title()}",
                 fontsize=8,
                 loc="left",
             )

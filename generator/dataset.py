@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from features.io import atomic_path
+from features.io import atomic_path, existing_file
 from features.vector import SCHEMA, FeatureSchema, extract_features
 from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
@@ -325,11 +325,7 @@ class Dataset:
 
 def load(path: str | os.PathLike[str]) -> Dataset:
     """Read a dataset file; a clear :class:`DatasetError` if it is not one."""
-    path = Path(path)
-    if path.is_dir():
-        raise DatasetError(f"{path}: is a directory, not a file")
-    if not path.is_file():
-        raise DatasetError(f"{path}: no such file")
+    path = existing_file(path, DatasetError)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}

@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import io
 import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from features.io import atomic_write_bytes
+from features.io import atomic_write_bytes, existing_file
 from features.vector import SCHEMA, FeatureSchema
 from generator import __version__
 from generator.params import ParameterError
@@ -71,11 +70,7 @@ def save_checkpoint(
 
 def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The raw checkpoint dict (weights-only load), or a clear :class:`CheckpointError`."""
-    path = Path(path)
-    if path.is_dir():
-        raise CheckpointError(f"{path}: is a directory, not a file")
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such file")
+    path = existing_file(path, CheckpointError)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a corrupted file can fail in any layer (zip, pickle, struct)
