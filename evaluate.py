@@ -133,22 +133,18 @@ def permutation_importance(model: Any, data: Dataset, seed: int = 0) -> dict[str
 def ssi_ms_per_window(duration_s: float, fs_hz: float, n: int = 5) -> float:
     """Time to compute the SSI features of one simulated window (ms, median of ``n``).
 
-    On one BLAS thread, as in the dataset workers: for these small matrices a second
-    OpenBLAS thread only adds wake-up latency.
+    ``analyse`` runs on one BLAS thread itself (:mod:`features.blas`).
     """
-    from threadpoolctl import threadpool_limits
-
     from features.vector import extract_features
     from generator.env import TyreFaultEnv
 
     env = TyreFaultEnv(duration_s=duration_s, fs_hz=fs_hz)
     times = []
-    with threadpool_limits(1):
-        for seed in range(n):
-            raw, _ = env.reset(seed=seed)
-            start = time.perf_counter()
-            extract_features(raw.astype(np.float64), fs_hz)
-            times.append(time.perf_counter() - start)
+    for seed in range(n):
+        raw, _ = env.reset(seed=seed)
+        start = time.perf_counter()
+        extract_features(raw.astype(np.float64), fs_hz)
+        times.append(time.perf_counter() - start)
     return 1e3 * float(np.median(times))
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.axle import AxleSummary, axle_summary
+from features.blas import one_blas_thread
 from features.energy import cluster_variances, energy_shares
 from features.identify import Identification, identify
 from features.labels import BodyGeometry, label_modes
@@ -105,6 +106,7 @@ def real_shape(shape: np.ndarray) -> np.ndarray:
     return real / np.max(np.abs(real))
 
 
+@one_blas_thread
 def analyse(
     acc: np.ndarray,
     fs_hz: float,

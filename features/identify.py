@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from features.blas import one_blas_thread
 from features.errors import IdentificationError
 from features.gains import relative_gains
 from features.preprocess import (
@@ -168,6 +169,7 @@ def _identify_band(
     )
 
 
+@one_blas_thread
 def identify(
     acc: np.ndarray,
     fs_hz: float,

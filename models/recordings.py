@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 from scipy.signal import resample_poly
-from threadpoolctl import threadpool_limits
 
 from features.analysis import analyse
 from features.errors import FeaturesError
@@ -91,8 +90,7 @@ def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]
     if abs(recording.fs_hz - fs) > 1e-9 * fs:
         warnings.append(f"resampled from {recording.fs_hz:g} Hz to the model's {fs:g} Hz")
     parts = windows(acc, fs, window_s)
-    with threadpool_limits(1):  # small matrices: a second BLAS thread only adds latency
-        analyses = [analyse(w, fs) for w in parts]
+    analyses = [analyse(w, fs) for w in parts]
     x = np.array([feature_vector(a) for a in analyses])
     proba = predictor.predict_proba(x)
     deflation = predictor.predict_deflation(x)
