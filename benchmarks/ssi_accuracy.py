@@ -14,7 +14,7 @@ velocities (same level, no left/right coherence, no front/rear delay): the
 input output-only SSI assumes. The difference between the two runs is the bias
 that a real road's coloured input causes (see README, "SSI accuracy").
 
-    python benchmarks/ssi_accuracy.py [--seeds 20] [--durations 120 60 30] [--inputs road]
+    python benchmarks/ssi_accuracy.py [--seeds 100] [--durations 120 60 30] [--inputs road]
         [--speed-kmh 40]
 """
 
@@ -55,7 +55,7 @@ def independent_inputs_drive(seed: int, duration_s: float, speed_kmh: float) -> 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--seeds", type=int, default=100)
     parser.add_argument("--durations", type=float, nargs="+", default=[120.0, 60.0, 30.0])
     parser.add_argument("--inputs", choices=("road", "independent"), default="road")
     parser.add_argument("--method", choices=("cov", "data"), default="cov")
