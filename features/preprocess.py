@@ -375,10 +375,16 @@ wheel hop near 11 Hz cannot alias into the band). Block rows 0.8 s (8 rows):
 the lags reach 1.6 s, about 1.7 periods of bounce, by which time the
 correlations of the zeta 0.2-0.3 body modes have sunk to the estimation noise
 of a 120 s record (about 3 % of ``R_0`` per lag); longer block rows only add
-noise (2 s broke every open tool tried). Orders 4-28: three modes need 6
-states, the rest models the wheelbase delay and the wheel-hop skirt; the
-Toeplitz matrix (32 x 32) allows up to 28. The selection window ends at 3 Hz,
-below the FIR edge. Poles are grouped by their heave or pitch pattern.
+noise (2 s broke every open tool tried). No lags are skipped: skipping the
+first (0.1 s) took the bounce frequency error of 100 held-out 120 s drives from
+2.8 to 2.3 % and pitch from 5.5 to 4.5 %, but the ``G`` it then needs from a
+least-squares fit made the bounce energy share noisier (it rose with a 40 %
+front-left deflation in 80 % of 30 paired drives instead of 97 %), and that
+share is the paper's fault signal. Orders 4-28:
+three modes need 6 states, the rest models the wheelbase delay and the
+wheel-hop skirt; the Toeplitz matrix (32 x 32) allows up to 28. The selection
+window ends at 3 Hz, below the FIR edge. Poles are grouped by their heave or
+pitch pattern.
 """
 
 WHEEL = Band(
@@ -417,6 +423,7 @@ deflated wheel in 83 % of the drives, 0.2 in 96-100 %;
 
 ROLL = replace(
     BODY,
+    lag_offset_s=0.2,
     orders=tuple(range(2, 15, 2)),
     n_modes=1,
     space="antisymmetric",
@@ -433,7 +440,16 @@ corner-space SSI found it in 70-75 % of 120 s drives (MAC 0.85). The
 differences hold no heave or pitch: on 40 drives of 120 s the roll was found in
 all of them, with the same frequency error (8.0 % median against 8.7 %) and a
 smaller damping error (27 % against 38 %). Its band name is ``body``: its
-mode is a body mode."""
+mode is a body mode.
+
+The first two lags (0.2 s) are skipped: the two tracks' road inputs are
+correlated over short lags (their coherence falls with frequency, a kernel of
+about track / speed = 0.13 s at 40 km/h), so at those lags the differences'
+correlations are not a free decay and the roll comes out too lightly damped.
+Skipping them took the median damping error of 120 s drives from 28 to 17 %
+(seeds 0-99; 32 to 19 % on seeds 100-199, 27 to 14 % without sensor noise) and
+the frequency error from 6.1 to 3.7 %; at 0.3 s the roll is lost in 4 % of the
+drives."""
 
 DEFAULT_BANDS: tuple[Band, ...] = (BODY, ROLL, WHEEL)
 

@@ -45,7 +45,9 @@ consumers impute (the models use the training mean) and keep the mask as an
 input. Version ``ssi-modes/2`` appended the axle values and the gains to
 ``ssi-modes/1``; ``ssi-modes/3`` has the same names, with the roll identified in
 the left-right differences of the body band (:data:`features.preprocess.ROLL`)
-and band signals of the right amplitude at rates that are not a multiple of 10 Hz.
+and band signals of the right amplitude at rates that are not a multiple of 10 Hz;
+``ssi-modes/4`` has the same names, with the roll band skipping its first lags
+(:attr:`features.preprocess.Band.lag_offset_s`).
 
 :data:`SCHEMA` (version + names) is stored with every dataset and checkpoint;
 a model refuses features of another schema.
@@ -101,7 +103,7 @@ class FeatureSchema:
 
 
 SCHEMA = FeatureSchema(
-    version="ssi-modes/3",
+    version="ssi-modes/4",
     names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE)
     + RECORD_LEVEL
     + AXLE

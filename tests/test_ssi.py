@@ -324,3 +324,24 @@ def test_roll_is_found_in_the_left_right_differences() -> None:
             errors.append(abs(modes[0].f_hz / truth.f_hz - 1))
     assert len(errors) >= 9
     assert np.median(errors) < 0.15
+
+
+def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> None:
+    # The two tracks' inputs are correlated over short lags, so the differences'
+    # correlations are no free decay there and the roll comes out too lightly
+    # damped: on these 10 drives the median damping error is -24 % with every lag
+    # and -12 % with the first 0.2 s skipped (100 drives: -27 % and -15 %). The
+    # bound 0.2 is the damping target; the comparison needs a clear gap.
+    truth = modes_by_label(presets.paper())["roll"]
+    errors: dict[float, list[float]] = {0.0: [], ROLL.lag_offset_s: []}
+    for seed in range(10):
+        acc = simulate_drive(presets.paper(), duration_s=120, noise=0.01, seed=seed).acc
+        for offset, found in errors.items():
+            modes = identify(
+                acc, 200.0, bands=(dataclasses.replace(ROLL, lag_offset_s=offset),)
+            ).modes
+            found.extend(m.zeta / truth.zeta - 1 for m in modes)
+    with_offset, without = np.abs(errors[ROLL.lag_offset_s]), np.abs(errors[0.0])
+    assert ROLL.lag_offset_s > 0 and len(with_offset) >= 9
+    assert np.median(with_offset) < 0.2
+    assert np.median(with_offset) < 0.7 * np.median(without)
