@@ -304,7 +304,10 @@ def _pattern_groups(
         if members.size == 0:
             continue
         near = np.abs(f_hz[members][:, None] / f_hz[members][None, :] - 1) <= window
-        support = [np.unique(order[members[near[:, k]]]).size for k in range(members.size)]
+        # support[k]: how many orders hold a pole within the window around pole k
+        codes = np.unique(order[members], return_inverse=True)[1]
+        one_hot = codes[:, None] == np.arange(codes.max() + 1)[None, :]
+        support = ((near.T.astype(np.int64) @ one_hot) > 0).sum(axis=1)
         centre = float(np.median(f_hz[members[near[:, int(np.argmax(support))]]]))
         members = members[np.abs(f_hz[members] / centre - 1) <= window]
         if members.size:
