@@ -380,11 +380,10 @@ first (0.1 s) took the bounce frequency error of 100 held-out 120 s drives from
 2.8 to 2.3 % and pitch from 5.5 to 4.5 %, but the ``G`` it then needs from a
 least-squares fit made the bounce energy share noisier (it rose with a 40 %
 front-left deflation in 80 % of 30 paired drives instead of 97 %), and that
-share is the paper's fault signal. Orders 4-28:
-three modes need 6 states, the rest models the wheelbase delay and the
-wheel-hop skirt; the Toeplitz matrix (32 x 32) allows up to 28. The selection
-window ends at 3 Hz, below the FIR edge. Poles are grouped by their heave or
-pitch pattern.
+share is the paper's fault signal. Orders 4-28: three modes need 6 states, the
+rest models the wheelbase delay and the wheel-hop skirt; the Toeplitz matrix
+(32 x 32) allows up to 28. The selection window ends at 3 Hz, below the FIR
+edge. Poles are grouped by their heave or pitch pattern.
 """
 
 WHEEL = Band(
@@ -442,10 +441,12 @@ all of them, with the same frequency error (8.0 % median against 8.7 %) and a
 smaller damping error (27 % against 38 %). Its band name is ``body``: its
 mode is a body mode.
 
-The first two lags (0.2 s) are skipped: the two tracks' road inputs are
-correlated over short lags (their coherence falls with frequency, a kernel of
-about track / speed = 0.13 s at 40 km/h), so at those lags the differences'
-correlations are not a free decay and the roll comes out too lightly damped.
+The first two lags (0.2 s) are skipped: the left-right difference of the road
+heights is itself a coloured input. With the simulator's coherence
+``1 / (1 + (n B / 0.25)^2)`` (``n`` cycles/m, ``B`` the track) it is a
+first-order process with its corner at ``0.25 v / B``, 2.0 Hz at 40 km/h, next
+to the roll (correlation time 0.08 s), so the first lags hold the input's own
+decay on top of the roll's, and the roll came out too lightly damped.
 Skipping them took the median damping error of 120 s drives from 28 to 17 %
 (seeds 0-99; 32 to 19 % on seeds 100-199, 27 to 14 % without sensor noise) and
 the frequency error from 6.1 to 3.7 %; at 0.3 s the roll is lost in 4 % of the

@@ -327,9 +327,10 @@ def test_roll_is_found_in_the_left_right_differences() -> None:
 
 
 def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> None:
-    # The two tracks' inputs are correlated over short lags, so the differences'
-    # correlations are no free decay there and the roll comes out too lightly
-    # damped: on these 10 drives the median damping error is -24 % with every lag
+    # The left-right difference of the road heights is a coloured input (corner
+    # near 2 Hz at 40 km/h), so the first lags hold its decay on top of the roll's
+    # and the roll comes out too lightly damped: on these 10 drives the median
+    # damping error is -24 % with every lag
     # and -12 % with the first 0.2 s skipped (100 drives: -27 % and -15 %). The
     # bound 0.2 is the damping target; the comparison needs a clear gap.
     truth = modes_by_label(presets.paper())["roll"]
