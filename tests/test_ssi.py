@@ -330,9 +330,9 @@ def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> No
     # The left-right difference of the road heights is a coloured input (corner
     # near 2 Hz at 40 km/h), so the first lags hold its decay on top of the roll's
     # and the roll comes out too lightly damped: on these 10 drives the median
-    # damping error is -24 % with every lag
-    # and -12 % with the first 0.2 s skipped (100 drives: -27 % and -15 %). The
-    # bound 0.2 is the damping target; the comparison needs a clear gap.
+    # damping error is -24 % with every lag and -12 % with the first 0.2 s
+    # skipped (100 drives: -27 % and -15 %). The bound 0.2 is the damping
+    # target; the comparison needs a clear gap.
     truth = modes_by_label(presets.paper())["roll"]
     errors: dict[float, list[float]] = {0.0: [], ROLL.lag_offset_s: []}
     for seed in range(10):
