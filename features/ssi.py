@@ -315,25 +315,28 @@ def ssi_cov_from_correlations(
         a = (b / sq[:, None]) * sq[None, :]
         c = u[:n_ch, :n] * sq
         if lag_offset:
-            g = _fit_g(r, a, c, lag_offset + 2 * block_rows - 1)
+            g = _fit_g(r, a, c, lag_offset + 1, lag_offset + 2 * block_rows - 1)
         else:
             g = sq[:, None] * vt[:n, -n_ch:]
         models.append(_model(n, a, c, g, fs_hz))
     return SsiResult("cov", float(fs_hz), block_rows, lag_offset, s, r[0], tuple(models))
 
 
-def _fit_g(r: np.ndarray, a: np.ndarray, c: np.ndarray, max_lag: int) -> np.ndarray:
-    """Least-squares ``G`` of ``R_k = C A^(k-1) G``, ``k = 1 ... max_lag``.
+def _fit_g(
+    r: np.ndarray, a: np.ndarray, c: np.ndarray, min_lag: int, max_lag: int
+) -> np.ndarray:
+    """Least-squares ``G`` of ``R_k = C A^(k-1) G``, ``k = min_lag ... max_lag``.
 
     With a lag offset the Toeplitz factor holds ``A^k0 G`` instead of ``G``;
     fitting ``G`` to the correlations avoids inverting ``A^k0``, which is
-    ill-conditioned when ``A`` has fast (spurious) poles.
+    ill-conditioned when ``A`` has fast (spurious) poles. Only the lags the model
+    was identified from are fitted: the skipped ones are not of its form.
     """
-    blocks = [c]
-    for _ in range(max_lag - 1):
+    blocks = [c @ np.linalg.matrix_power(a, min_lag - 1)]
+    for _ in range(max_lag - min_lag):
         blocks.append(blocks[-1] @ a)
     obs = np.vstack(blocks)
-    return np.linalg.lstsq(obs, r[1 : max_lag + 1].reshape(-1, r.shape[2]), rcond=None)[0]
+    return np.linalg.lstsq(obs, r[min_lag : max_lag + 1].reshape(-1, r.shape[2]), rcond=None)[0]
 
 
 def ssi_data(

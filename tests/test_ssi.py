@@ -178,6 +178,21 @@ def test_ssi_cov_is_exact_on_exact_correlations(lag_offset: int) -> None:
     np.testing.assert_allclose(rebuilt, r[5], rtol=1e-6, atol=1e-9 * np.abs(r[5]).max())
 
 
+def test_skipped_lags_do_not_enter_the_model() -> None:
+    """With a lag offset, ``G`` is fitted to the lags the model came from only.
+
+    Lags up to the offset may hold what is not a free decay of the system (a
+    coloured input's own decay); spoiling them must change nothing.
+    """
+    r = _exact_correlations(40)
+    spoiled = r.copy()
+    spoiled[1:4] += np.random.default_rng(0).standard_normal(spoiled[1:4].shape) * np.abs(r).max()
+    for corr in (r, spoiled):
+        model = ssi_cov_from_correlations(corr, FS_HZ, block_rows=10, orders=(6,), lag_offset=3)
+        rebuilt = model.models[0].C @ model.models[0].G
+        np.testing.assert_allclose(rebuilt, r[1], rtol=1e-6, atol=1e-9 * np.abs(r[1]).max())
+
+
 @pytest.mark.parametrize("fn", [ssi_cov, ssi_data])
 def test_models_reproduce_measured_correlations(fn) -> None:
     """``C A^(k-1) G`` of a good model order matches the sample correlations."""
