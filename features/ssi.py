@@ -322,9 +322,7 @@ def ssi_cov_from_correlations(
     return SsiResult("cov", float(fs_hz), block_rows, lag_offset, s, r[0], tuple(models))
 
 
-def _fit_g(
-    r: np.ndarray, a: np.ndarray, c: np.ndarray, min_lag: int, max_lag: int
-) -> np.ndarray:
+def _fit_g(r: np.ndarray, a: np.ndarray, c: np.ndarray, min_lag: int, max_lag: int) -> np.ndarray:
     """Least-squares ``G`` of ``R_k = C A^(k-1) G``, ``k = min_lag ... max_lag``.
 
     With a lag offset the Toeplitz factor holds ``A^k0 G`` instead of ``G``;

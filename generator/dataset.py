@@ -190,9 +190,11 @@ def _local_results(
 ) -> Iterator[tuple[tuple[int, int], dict[str, np.ndarray]]]:
     shards = _shards(config.episodes)
     if workers <= 1:
-        _pin_blas_threads()
-        for a, b in shards:
-            yield (a, b), run_shard(config, a, b)
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1, user_api="blas"):  # the caller's setting comes back after
+            for a, b in shards:
+                yield (a, b), run_shard(config, a, b)
         return
     with ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads) as pool:
         futures = {pool.submit(run_shard, config, a, b): (a, b) for a, b in shards}

@@ -221,6 +221,9 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
     ## Arguments
     Those of :class:`TyreFaultEnv` and ``max_windows`` (20), ``alarm_pct`` (20),
     ``leak_rate_pct_per_min`` range (1-10), ``leak_start_max`` (0.5 of the drive).
+    ``reset(options=...)`` pins scenario fields as there, and ``leak_start_s`` and
+    ``leak_rate_pct_per_min``; the deflation follows from the leak, so pinning
+    ``deflation_pct`` or ``tyre_deflation_pct`` is refused.
     """
 
     def __init__(
@@ -286,6 +289,12 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         gym.Env.reset(self, seed=seed)
         options = dict(options or {})
+        pinned_deflation = {"deflation_pct", "tyre_deflation_pct"} & options.keys()
+        if pinned_deflation:
+            raise ParameterError(
+                f"options {sorted(pinned_deflation)}: an online episode's deflation follows "
+                "from its leak; pin leak_start_s and leak_rate_pct_per_min instead"
+            )
         leak_start = options.pop("leak_start_s", None)
         leak_rate = options.pop("leak_rate_pct_per_min", None)
         self.scenario = draw_scenario(self.np_random, self.ranges, options)

@@ -77,8 +77,12 @@ class ScenarioRanges:
                 raise ParameterError(f"{name} range must satisfy low <= high, got {(lo, hi)}")
         if not self.speed_kmh[0] > 0:
             raise ParameterError(f"speed_kmh must be positive, got {self.speed_kmh}")
-        if not self.deflation_pct[0] >= 0 and self.deflation_pct[1] < 100:
+        if not (self.deflation_pct[0] >= 0 and self.deflation_pct[1] < 100):
             raise ParameterError(f"deflation_pct must lie in [0, 100), got {self.deflation_pct}")
+        if not self.noise[0] >= 0:
+            raise ParameterError(f"noise must be >= 0, got {self.noise}")
+        if not self.payload_kg[0] >= 0:
+            raise ParameterError(f"payload_kg must be >= 0, got {self.payload_kg}")
         bad = [c for c in self.road_classes if str(c).upper() not in ISO8608_GD_N0_M3]
         if bad or not self.road_classes:
             raise ParameterError(
@@ -148,11 +152,12 @@ class Scenario:
         return FAULT_CLASSES.index(self.wheel)
 
     def vehicle(self, base: VehicleParams) -> VehicleParams:
-        """The base vehicle with this scenario's tolerances, payload and pressures."""
+        """This scenario's car: pool car ``car_id`` of ``base``, toleranced, loaded, inflated."""
 
         def scaled(values: tuple[float, ...], factors: tuple[float, ...]) -> tuple[float, ...]:
             return tuple(v * f for v, f in zip(values, factors, strict=True))
 
+        base = car_variant(base, self.car_id, self.car_spread_pct)
         return base.replace(
             sprung_mass_kg=base.sprung_mass_kg + self.payload_kg,
             pitch_inertia_kgm2=base.pitch_inertia_kgm2

@@ -29,6 +29,19 @@ def test_same_seed_same_contents_whatever_the_workers(small):
     _equal(small, generate(config, workers=2))
 
 
+def test_one_worker_leaves_the_callers_thread_settings_alone():
+    # train.py trains torch in the process that made its datasets
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def threads():
+        return sorted((lib["user_api"], lib["num_threads"]) for lib in threadpool_info())
+
+    with threadpool_limits(2):
+        before = threads()
+        generate(DatasetConfig(episodes=2, seed=1, duration_s=30.0), workers=1)
+        assert threads() == before
+
+
 def test_contents_and_labels(small):
     assert small["features"].shape == (30, len(SCHEMA.names))
     assert small["raw"].shape == (30, 8000, 4) and small["raw"].dtype == np.float32

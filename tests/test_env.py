@@ -1,5 +1,6 @@
 """The Gymnasium environments: API conformance, reproducibility, ground truth."""
 
+import dataclasses
 import warnings
 
 import gymnasium as gym
@@ -107,6 +108,32 @@ def test_randomised_ranges_are_constructor_arguments():
         assert info["speed_kmh"] == 50.0 and info["road_class"] == "C" and info["wheel"] == "none"
 
 
+def test_each_car_of_the_pool_is_its_own_vehicle():
+    # Same seed, same draws: only the pinned car differs, so the windows must differ,
+    # and the base car (-1) must be the preset itself.
+    env = TyreFaultEnv(duration_s=2.0, car_ids=(0, 50))
+    windows = [env.reset(seed=4, options={"car_id": car})[0] for car in (3, 7, 3)]
+    assert not np.array_equal(windows[0], windows[1])
+    np.testing.assert_array_equal(windows[0], windows[2])
+    scenario = env.scenario
+    assert scenario.vehicle(env.vehicle).sprung_mass_kg != pytest.approx(
+        env.vehicle.sprung_mass_kg + scenario.payload_kg
+    )
+    base = dataclasses.replace(scenario, car_id=-1)
+    assert base.vehicle(env.vehicle).sprung_mass_kg == pytest.approx(
+        env.vehicle.sprung_mass_kg + scenario.payload_kg
+    )
+
+
+@pytest.mark.parametrize(
+    "ranges",
+    [{"deflation_pct": (10.0, 150.0)}, {"noise": (-0.5, -0.1)}, {"payload_kg": (-50.0, 0.0)}],
+)
+def test_out_of_range_scenario_ranges_are_refused_upfront(ranges):
+    with pytest.raises(ParameterError, match=next(iter(ranges))):
+        TyreFaultEnv(duration_s=2.0, **ranges)
+
+
 def test_features_observation_follows_schema():
     env = TyreFaultEnv(duration_s=40.0, observation="features")
     obs, _ = env.reset(seed=0)
@@ -196,6 +223,12 @@ def test_online_episode_truncates_at_drive_length():
     env.reset(seed=0, options={"wheel": "none"})
     flags = [env.step(0)[3] for _ in range(3)]
     assert flags == [False, False, True]
+
+
+def test_online_episode_refuses_a_pinned_deflation():
+    env = TyreFaultOnlineEnv(duration_s=2.0, max_windows=3)
+    with pytest.raises(ParameterError, match="leak"):
+        env.reset(seed=0, options={"wheel": "fl", "deflation_pct": 30.0})
 
 
 def test_stable_baselines3_trains_ppo_and_round_trips(tmp_path):
