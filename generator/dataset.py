@@ -47,6 +47,7 @@ from features.io import atomic_path, existing_file
 from features.vector import SCHEMA, FeatureSchema, extract_features
 from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
+from generator.simulate import MAX_DRIVE_SAMPLES
 
 STORES = ("features", "raw", "both")
 SHARD_SIZE = 25
@@ -65,7 +66,7 @@ _SCENARIO_COLUMNS = (
 )
 
 
-MAX_WINDOW_SAMPLES = 2**21
+MAX_WINDOW_SAMPLES = MAX_DRIVE_SAMPLES
 """Most samples per episode window (about 2.9 h at 200 Hz; 32 MB per raw window)."""
 
 
@@ -119,12 +120,7 @@ class DatasetConfig:
                 f"{MAX_WINDOW_SAMPLES:,} samples: datasets hold drive segments, use shorter ones"
             )
         if self.store != "raw":
-            shortest = shortest_record_s()
-            if self.duration_s < shortest:
-                raise ParameterError(
-                    f"duration_s = {self.duration_s:g} s is too short for SSI features "
-                    f"(at least {shortest:.1f} s)"
-                )
+            check_feature_window(self.duration_s, self.fs_hz)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view."""
@@ -137,6 +133,23 @@ def shortest_record_s() -> float:
     from features.preprocess import DEFAULT_BANDS
 
     return max(min_duration_s(band, 4) for band in DEFAULT_BANDS)
+
+
+def check_feature_window(duration_s: float, fs_hz: float) -> None:
+    """Raise ParameterError unless SSI features can be made of such windows."""
+    from features.recording import MIN_FS_HZ
+
+    shortest = shortest_record_s()
+    if duration_s < shortest:
+        raise ParameterError(
+            f"duration_s = {duration_s:g} s is too short for SSI features "
+            f"(at least {shortest:.1f} s)"
+        )
+    if not fs_hz > MIN_FS_HZ:
+        raise ParameterError(
+            f"fs_hz = {fs_hz:g} Hz is too low for SSI features (the wheel band needs more "
+            f"than {MIN_FS_HZ:g} Hz)"
+        )
 
 
 def episode_seeds(seed: int, start: int, stop: int) -> np.ndarray:
@@ -350,6 +363,16 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     ragged = [name for name, a in arrays.items() if a.ndim == 0 or a.shape[0] != n]
     if ragged:
         raise DatasetError(f"{path}: {', '.join(ragged)} do not hold one row per episode")
+    try:
+        schema = FeatureSchema.from_dict(meta["feature_schema"])
+    except (AttributeError, KeyError, TypeError):
+        raise DatasetError(f"{path}: its feature schema is malformed") from None
+    features = arrays.get("features")
+    if features is not None and (features.ndim != 2 or features.shape[1] != len(schema.names)):
+        raise DatasetError(
+            f"{path}: features of shape {features.shape} do not match the "
+            f"{len(schema.names)} names of its schema {schema.version}"
+        )
     return Dataset(arrays=arrays, meta=meta, path=str(path))
 
 

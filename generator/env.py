@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from features.vector import SCHEMA, extract_features
 from generator import presets
-from generator.dataset import shortest_record_s
+from generator.dataset import check_feature_window
 from generator.params import CORNERS, ParameterError, VehicleParams
 from generator.scenario import FAULT_CLASSES, Scenario, ScenarioRanges, draw_scenario
 from generator.simulate import simulate_drives
@@ -104,11 +104,8 @@ class TyreFaultEnv(gym.Env):
             raise ParameterError(f"observation must be 'raw' or 'features', got {observation!r}")
         if not (duration_s > 0 and fs_hz > 0):
             raise ParameterError("duration_s and fs_hz must be positive")
-        if observation == "features" and duration_s < shortest_record_s():
-            raise ParameterError(
-                f"duration_s = {duration_s:g} s is too short for SSI features "
-                f"(at least {shortest_record_s():.1f} s)"
-            )
+        if observation == "features":
+            check_feature_window(duration_s, fs_hz)
         self.vehicle = vehicle or presets.preset(preset)
         base = ranges or ScenarioRanges()
         self.ranges = (

@@ -234,6 +234,10 @@ class Drive:
 
 _CHUNK = 32  # drives per vectorised block: bounds memory at 60 s / 200 Hz to ~30 MB
 
+MAX_DRIVE_SAMPLES = 2**21
+"""Most samples per drive (about 2.9 h at 200 Hz; its transfer function over the
+2**20 frequency bins alone takes 270 MB)."""
+
 
 def _noise_spectra(
     rng: np.random.Generator, spectra: np.ndarray, noise: float, n: int
@@ -304,9 +308,14 @@ def simulate_drives(
         raise ParameterError(f"duration_s must be positive, got {duration_s}")
     if n_drives < 1:
         raise ParameterError(f"n_drives must be at least 1, got {n_drives}")
+    n = round(duration_s * sensors.fs_hz)
+    if n > MAX_DRIVE_SAMPLES:
+        raise ParameterError(
+            f"a drive of {duration_s:g} s at {sensors.fs_hz:g} Hz has more than "
+            f"{MAX_DRIVE_SAMPLES:,} samples: simulate shorter drives"
+        )
     rng = _rng(seed)
     names = ("body_acc", *[name for name in outputs if name != "body_acc"])
-    n = round(duration_s * sensors.fs_hz)
     track_m = params.half_track_front_m + params.half_track_rear_m
     weights = track_weights(road, n, sensors.fs_hz, params.wheelbase_m, track_m)
     disc = discretise(state_space(params, outputs=names, inputs="road_disp"), 1.0 / sensors.fs_hz)

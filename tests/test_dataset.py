@@ -110,6 +110,13 @@ def test_wrong_files_are_refused(tmp_path):
     np.savez(tmp_path / "ragged.npz", **{**arrays, "label": np.zeros(n - 1, int)}, meta=meta)
     with pytest.raises(DatasetError, match="one row per episode"):
         load(tmp_path / "ragged.npz")
+    np.savez(tmp_path / "narrow.npz", **arrays, meta=meta)  # 2 feature columns
+    with pytest.raises(DatasetError, match="do not match"):
+        load(tmp_path / "narrow.npz")
+    bad_schema = np.array(json.dumps({"config": {}, "feature_schema": {}}))
+    np.savez(tmp_path / "schema.npz", **arrays, meta=bad_schema)
+    with pytest.raises(DatasetError, match="schema is malformed"):
+        load(tmp_path / "schema.npz")
 
 
 def test_cli_writes_a_dataset_and_refuses_bad_arguments(cli, tmp_path):

@@ -134,6 +134,14 @@ def test_out_of_range_scenario_ranges_are_refused_upfront(ranges):
         TyreFaultEnv(duration_s=2.0, **ranges)
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"), [({"fs_hz": 50.0}, "fs_hz"), ({"duration_s": 10.0}, "duration_s")]
+)
+def test_features_mode_refuses_windows_ssi_cannot_analyse(kwargs, fragment):
+    with pytest.raises(ParameterError, match=fragment):
+        TyreFaultEnv(observation="features", **kwargs)
+
+
 def test_features_observation_follows_schema():
     env = TyreFaultEnv(duration_s=40.0, observation="features")
     obs, _ = env.reset(seed=0)

@@ -67,6 +67,7 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
         (["simulate", "--out", "x.csv", "--road", "Z"], ["road_class", "'Z'"]),
         (["simulate", "--out", "x.csv", "--fs", "-5"], ["fs_hz"]),
         (["simulate", "--out", "x.csv", "--duration-s", "0"], ["duration_s"]),
+        (["simulate", "--out", "x.csv", "--duration-s", "1e12"], ["1e+12 s", "samples"]),
         (["simulate", "--road", "A"], ["--out"]),
         (["simulate", "--out", "x.csv", "--seed", "-1"], ["--seed", "at least 0"]),
         (["simulate", "--out", "."], ["--out", "is a folder"]),
