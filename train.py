@@ -125,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.train
         else default_split("train", args.train_episodes, TRAIN_SEED, args, ranges)
     )
+    # The windows the model is made for are the training data's (evaluate.py and the
+    # CSV diagnosis cut recordings to them), whatever --fs and --duration-s say.
+    args.fs, args.duration_s = train.meta["config"]["fs_hz"], train.meta["config"]["duration_s"]
     val = (
         load(args.val)
         if args.val
@@ -132,6 +135,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     for data in (train, val):
         data.require_schema(SCHEMA)
+    windows = {(d.meta["config"]["fs_hz"], d.meta["config"]["duration_s"]) for d in (train, val)}
+    if len(windows) > 1:
+        raise UsageError(
+            f"{val.path}: its windows ({val.meta['config']['duration_s']:g} s at "
+            f"{val.meta['config']['fs_hz']:g} Hz) differ from the training data's "
+            f"({args.duration_s:g} s at {args.fs:g} Hz)"
+        )
 
     # 2. The network, with early stopping on the validation loss.
     from tqdm import tqdm

@@ -371,7 +371,7 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     if features is not None and (features.ndim != 2 or features.shape[1] != len(schema.names)):
         raise DatasetError(
             f"{path}: features of shape {features.shape} do not match the "
-            f"{len(schema.names)} names of its schema {schema.version}"
+            f"{len(schema.names)} names of its feature schema {schema.version}"
         )
     return Dataset(arrays=arrays, meta=meta, path=str(path))
 

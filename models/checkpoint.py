@@ -103,6 +103,8 @@ def load_checkpoint(
         raise CheckpointError(f"{path}: damaged checkpoint (missing {', '.join(missing)})")
     try:
         return _rebuild(payload, path, schema, device)
+    except CheckpointError:
+        raise
     except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
         raise CheckpointError(
             f"{path}: damaged checkpoint ({type(exc).__name__}: {exc})".splitlines()[0]

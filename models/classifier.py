@@ -6,14 +6,19 @@ Architecture and choices
   training split's mean and standard deviation (stored with the model). Values
   of modes that were not found (NaN) become 0 after standardisation, i.e. the
   training mean; their ``found`` masks stay inputs.
-- Body: an MLP, ``depth`` hidden layers of ``width`` units (default 3 x 64) with
-  GELU and dropout 0.2. The inputs are few, tabular and noisy, so the net must
+- Body: an MLP, ``depth`` hidden layers of ``width`` units (default 3 x 128) with
+  GELU and dropout 0.1. The inputs are few, tabular and noisy, so the net must
   be small and regularised: on the first feature schema (``ssi-modes/1``, no axle
   forces) 2 x 128 with dropout 0.1 and weight decay 1e-4 over-fitted within 60
   epochs, 3 x 64 with dropout 0.2, weight decay 1e-3 and learning rate 5e-4 did
   best. On ``ssi-modes/2`` widths of 128 and 2 x 256, dropout 0.1, a learning rate
   of 1e-3 and a heavier deflation loss all scored within 0.01 in macro-F1 of the
   default, the spread of the alarm threshold from 200 healthy validation drives.
+  Once the training fleet really was a pool of different cars (``ssi-modes/4``;
+  before, every car id drove the base car), 3 x 64 with dropout 0.2 reached a
+  validation macro-F1 of 0.951, 3 x 128 0.962 and 3 x 128 with dropout 0.1
+  0.965 (2 x 256: 0.955, learning rate 1e-3: 0.955, weight decay 1e-4: 0.951),
+  chosen on the validation split alone.
 - Heads: 5 class logits (none, fl, fr, rl, rr) and 4 deflation outputs, one per
   wheel (%). The deflation reported is that of the predicted wheel (0 for
   "none"); only the true wheel's output is trained, on faulty drives.
@@ -95,9 +100,9 @@ class TyreNet(nn.Module):
 class Hyperparameters:
     """Settings of :class:`TyreFaultClassifier` (see the module docstring)."""
 
-    width: int = 64
+    width: int = 128
     depth: int = 3
-    dropout: float = 0.2
+    dropout: float = 0.1
     lr: float = 5e-4
     weight_decay: float = 1e-3
     batch_size: int = 256

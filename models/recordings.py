@@ -81,6 +81,18 @@ def gain_warnings(gains: list[np.ndarray | None]) -> list[str]:
     ]
 
 
+def majority(labels: np.ndarray, proba: np.ndarray) -> int:
+    """The windows' verdict: their most frequent diagnosis, ties to the larger mean probability.
+
+    ``labels`` are the predictor's own per-window diagnoses (``predict``: the
+    classifier's alarm threshold, as on the scorecard), not the most probable
+    classes of ``proba``.
+    """
+    counts = np.bincount(np.asarray(labels, dtype=int), minlength=len(FAULT_CLASSES))
+    tied = np.flatnonzero(counts == counts.max())
+    return int(tied[np.argmax(np.asarray(proba).mean(axis=0)[tied])])
+
+
 def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]:
     """Verdict, probabilities, modes, spread and warnings for one recording."""
     fs = float(model.config_.get("fs", 200.0))
@@ -93,10 +105,11 @@ def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]
     analyses = [analyse(w, fs) for w in parts]
     x = np.array([feature_vector(a) for a in analyses])
     proba = predictor.predict_proba(x)
+    labels = predictor.predict(x)
     deflation = predictor.predict_deflation(x)
     mean = proba.mean(axis=0)
-    verdict = int(np.argmax(mean))
-    agree = np.argmax(proba, axis=1) == verdict
+    verdict = majority(labels, proba)
+    agree = labels == verdict
     odd = sorted({name for row in x for name in out_of_distribution(model, row)})
     if odd:
         warnings.append(

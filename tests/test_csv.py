@@ -15,6 +15,7 @@ from generator import presets, simulate_drive
 from generator.dataset import DatasetConfig, generate
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
+from models.recordings import majority
 
 
 @pytest.fixture(scope="module")
@@ -271,3 +272,13 @@ def test_reader_rejects_random_bytes(tmp_path):
         path.write_bytes(rng.integers(0, 256, 200, dtype=np.uint8).tobytes())
         with pytest.raises(RecordingError):
             read_recording(path)
+
+
+def test_verdict_follows_the_predictors_rule_not_the_most_probable_class():
+    # A window whose most probable class is fl (0.5) but whose 1 - p(none) stays
+    # below the alarm threshold is diagnosed "none" by predict(): so is the record.
+    proba = np.array([[0.3, 0.5, 0.1, 0.05, 0.05]])
+    assert majority(np.array([0]), proba) == 0
+    two = np.array([[0.1, 0.6, 0.3, 0.0, 0.0], [0.1, 0.3, 0.5, 0.1, 0.0]])
+    assert majority(np.array([1, 2]), two) == 1  # a tie: fl has the larger mean
+    assert majority(np.array([2, 2, 1]), np.vstack([two, two[:1]])) == 2

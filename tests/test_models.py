@@ -115,8 +115,9 @@ def test_bad_checkpoints_are_refused(tmp_path):
     model = TyreFaultClassifier(max_epochs=2).fit(x, y)
     save_checkpoint(model, tmp_path / "m.pt")
     other = FeatureSchema(version="ssi-modes/0", names=SCHEMA.names[:-1])
-    with pytest.raises(CheckpointError, match="feature schema"):
+    with pytest.raises(CheckpointError, match="feature schema") as refused:
         load_checkpoint(tmp_path / "m.pt", schema=other)
+    assert "damaged" not in str(refused.value)  # a sound checkpoint of other features
     good = torch.load(tmp_path / "m.pt", weights_only=True)
     damaged = [
         ({k: v for k, v in good.items() if k != "standardiser"}, "missing standardiser"),
@@ -175,6 +176,8 @@ def test_train_writes_model_and_baseline_and_prints_a_table(tiny_run):
     assert "macro-F1" in result.stdout and "baseline" in result.stdout
     model = load_checkpoint(folder / "runs/tiny/model.pt")
     assert model.metrics_["model"]["n"] == 60
+    # the windows of the training data (40 s), not the --duration-s default (60 s)
+    assert (model.config_["duration_s"], model.config_["fs"]) == (40.0, 200.0)
 
 
 def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
