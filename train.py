@@ -135,6 +135,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     for data in (train, val):
         data.require_schema(SCHEMA)
+    seeds = [d.arrays.get("episode_seed", np.empty(0, np.uint64)) for d in (train, val)]
+    shared = np.intersect1d(*seeds).size
+    if shared:
+        raise UsageError(
+            f"{val.path}: {shared} of its episodes are also in the training data "
+            f"{train.path}: make the splits with different --seed"
+        )
     windows = {(d.meta["config"]["fs_hz"], d.meta["config"]["duration_s"]) for d in (train, val)}
     if len(windows) > 1:
         raise UsageError(

@@ -231,6 +231,8 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
         "feature schema",
     )
     assert_one_line_error(cli("train.py", "--train", str(tmp_path / "missing.npz")), "no such file")
+    same = str(folder / "train.npz")
+    assert_one_line_error(cli("train.py", "--train", same, "--val", same), "also in the training")
     assert_one_line_error(cli("train.py", "--epochs", "0"), "--epochs")
     # Checked before any data are generated: these must fail at once.
     assert_one_line_error(cli("train.py", "--name", "", timeout=60), "--name")
