@@ -30,7 +30,7 @@ from features.stabilization import mac
 from generator import RoadSpec, modes_by_label, presets, simulate_drive
 from generator.model import state_space
 from generator.road import track_weights, unit_phasors
-from generator.simulate import discretise, frequency_response
+from generator.simulate import transfer_function
 
 LABELS = ("bounce", "pitch", "roll", "wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
 AXLES = {"front_axle": "wheel_fl", "rear_axle": "wheel_rl"}
@@ -44,7 +44,7 @@ def independent_inputs_drive(seed: int, duration_s: float, speed_kmh: float) -> 
     params = presets.paper()
     n = round(duration_s * FS)
     f = np.fft.rfftfreq(n, 1 / FS)
-    h = frequency_response(discretise(state_space(params, inputs="road_disp"), 1 / FS), f)
+    h = transfer_function(state_space(params, inputs="road_disp"), f)
     road = RoadSpec(speed_kmh=speed_kmh)
     amp = np.abs(track_weights(road, n, FS, params.wheelbase_m, 1.4)[:, 0, 0])
     rng = np.random.default_rng(seed)

@@ -1,37 +1,40 @@
-"""Exact, fast simulation of the linear vehicle on sampled road inputs.
+"""Exact, fast simulation of the linear vehicle on road inputs.
 
-Discretisation
---------------
-Between samples the road height is taken as piecewise linear (first-order
-hold, as ``scipy.signal.lsim`` does), and the model uses the realisation whose
-only input is the road height (``inputs="road_disp"`` in
-:func:`generator.model.state_space`), so the road velocity is the derivative of
-that same piecewise-linear height: displacement and velocity are treated
-consistently. For a piecewise-linear input the discrete recursion below is the
-exact solution of the differential equations at the sample instants; no Euler
-or Runge-Kutta error is made.
+Drives: exact in the frequency domain
+-------------------------------------
+The road generator (:mod:`generator.road`) makes every tyre's profile as a sum of
+cosines at the harmonics ``f_k = k / T`` of the drive length ``T``, below the
+Nyquist frequency: a periodic multisine. The steady-state response of the car
+to a cosine is given by its continuous transfer function
+``H(j w) = C (j w I - A)^-1 B + D + j w D_vel`` (:func:`transfer_function`), so
+the response to the whole road at the sample instants is the inverse FFT of
+``Y(f_k) = H(j 2 pi f_k) Z(f_k)``, with ``Z`` the road spectra that the road
+generator makes anyway. Nothing is discretised: there is no hold assumption
+between samples and no Euler or Runge-Kutta error, and the rear wheels' delay
+of wheelbase / speed is an exact phase shift. The car starts in the periodic
+steady state of its road, so the record is statistically stationary from its
+first sample, with no transient to discard. The cost is one small matrix product
+and one inverse FFT per channel and drive.
 
-In the modal coordinates ``eta = V^-1 x`` of the continuous system every mode
-``lambda`` evolves on its own::
+Sampled inputs: exact first-order hold
+--------------------------------------
+For an input known only at its samples (a measured profile, a kerb), :func:`run`
+takes it as piecewise linear between samples (first-order hold, as
+``scipy.signal.lsim`` does), with the realisation whose only input is the road
+height (``inputs="road_disp"`` in :func:`generator.model.state_space`), so the
+road velocity is the derivative of that same piecewise-linear height. For such
+an input the recursion below is the exact solution of the differential
+equations at the sample instants. In the modal coordinates ``eta = V^-1 x`` of
+the continuous system every mode ``lambda`` evolves on its own::
 
     eta[k+1] = E eta[k] + g0 (b u[k]) + g1 (b u[k+1]),   E = exp(lambda h),
     g1 = (E - 1 - lambda h) / (lambda^2 h),   g0 = (E - 1) / lambda - g1,
 
 which is a first-order complex IIR filter, run by ``scipy.signal.lfilter`` in
-compiled code. Outputs are ``y = Re(C V eta) + D u``. This is what makes the
-simulator 10-100x faster than ``lsim``, which steps the full 14-state system.
-
-Stationary start, computed in the frequency domain
---------------------------------------------------
-Spectral road profiles are periodic over the drive, so the simulator starts the
-car in the periodic steady state of that road: the record is statistically
-stationary from its first sample, with no transient to discard. The periodic
-steady state of the recursion above is a circular convolution, so for drives
-it is evaluated with FFTs: ``Y(f) = H_d(exp(2j pi f dt)) Z(f)``, where ``H_d`` is
-the transfer function of the same discrete recursion (:func:`frequency_response`)
-and ``Z`` the road spectra that the road generator makes anyway. This equals
-``run(..., periodic=True)`` to rounding (a test checks it) at a fraction of the
-cost: about one small matrix product and one inverse FFT per channel and drive.
+compiled code, 10-100x faster than ``lsim``, which steps the full 14-state
+system. The hold is not exact for a multisine: it attenuates a harmonic at ``f``
+by about ``sinc^2(f / fs)`` (1 % at 11 Hz and 7 % at 30 Hz when sampled at
+200 Hz), which is why drives are not simulated this way.
 """
 
 from __future__ import annotations
@@ -129,7 +132,10 @@ def run(
     Returns
     -------
     ndarray, shape ([batch,] n, p)
-        Outputs at the sample instants.
+        Outputs at the sample instants. An output with a feedthrough of the
+        input rate (``feed_vel``: ``wheel_acc`` takes the tyre damper's force)
+        jumps wherever the hold's slope changes; at a sample instant it is given
+        for the mean of the slopes before and after it.
     """
     u = np.asarray(u, dtype=float)
     single = u.ndim == 2
@@ -150,29 +156,43 @@ def run(
             eta0 = resp[:, n] / (1.0 - e**n)
             resp = resp[:, :n] + eta0[:, None] * e ** np.arange(n)[None, :]
         eta[:, :, r] = resp[:, :n]
-    y = (eta @ disc.out.T).real + u @ disc.feed.T
+    if periodic:
+        rate = (np.roll(u, -1, axis=1) - np.roll(u, 1, axis=1)) / (2.0 * disc.dt_s)
+    else:
+        rate = np.gradient(u, disc.dt_s, axis=1)
+    y = (eta @ disc.out.T).real + u @ disc.feed.T + rate @ disc.feed_vel.T
     return y[0] if single else y
 
 
-def frequency_response(disc: ModalDiscretisation, f_hz: np.ndarray) -> np.ndarray:
-    """Transfer function of the discrete recursion at ``exp(2j pi f dt)``, shape (nf, p, m).
+def transfer_function(ss: StateSpace, f_hz: np.ndarray) -> np.ndarray:
+    """Continuous transfer function ``H(j 2 pi f)`` of ``ss``, shape (nf, p, m).
 
-    Every continuous mode contributes ``(a + b q) / (q - E)`` with ``q = exp(2j pi
-    f dt)``; the retained half of each conjugate pair also stands for its partner,
-    whose term is the complex conjugate evaluated at ``conj(q)``. All terms are
-    gathered in one matrix product of the (nf, 2r) scalar responses ``1 / (q - E)``
-    of every pole and its conjugate with their residue matrices for the
-    numerators ``a`` and ``b``; the latter's products are multiplied by ``q``.
+    ``H(s) = C (s I - A)^-1 B + D + s D_vel`` is evaluated from the modal partial
+    fractions ``sum_r (C v_r)(w_r B) / (s - lambda_r)`` of ``A = V diag(lambda)
+    V^-1`` (``w_r`` the rows of ``V^-1``): one matrix product of the (nf, n)
+    scalar responses ``1 / (s - lambda_r)`` with the residue matrices, instead of
+    one linear solve per frequency.
+
+    Parameters
+    ----------
+    ss : StateSpace
+        The system, with any input realisation.
+    f_hz : ndarray, shape (nf,)
+        Frequencies (Hz).
+
+    Returns
+    -------
+    ndarray, shape (nf, p, m), complex
+        Output per unit input, in the units of the outputs per input unit.
     """
-    q = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * disc.dt_s)[:, None]
-    half = disc.out / 2.0  # (p, r)
-    p, m = half.shape[0], disc.in_now.shape[1]
-    k_now = np.einsum("pr,rm->rpm", half, disc.in_now).reshape(-1, p * m)
-    k_next = np.einsum("pr,rm->rpm", half, disc.in_next).reshape(-1, p * m)
-    poles = np.concatenate([disc.decay, disc.decay.conj()])
-    k = np.block([[k_now, k_next], [k_now.conj(), k_next.conj()]])  # (2r, 2 p m)
-    terms = (1.0 / (q - poles[None, :])) @ k  # (nf, 2 p m): the 1 and the q numerators
-    return (terms[:, : p * m] + q * terms[:, p * m :]).reshape(-1, p, m) + disc.feed[None]
+    lam, vec = np.linalg.eig(ss.A)
+    p, m = ss.C.shape[0], ss.B.shape[1]
+    residues = np.einsum("pr,rm->rpm", ss.C @ vec, np.linalg.solve(vec, ss.B)).reshape(-1, p * m)
+    s = 2j * np.pi * np.asarray(f_hz, dtype=float)[:, None]
+    h = ((1.0 / (s - lam[None, :])) @ residues).reshape(-1, p, m) + ss.D[None]
+    if ss.D_vel is not None:
+        h += s[:, :, None] * ss.D_vel[None]
+    return h
 
 
 @dataclass(frozen=True)
@@ -318,9 +338,8 @@ def simulate_drives(
     names = ("body_acc", *[name for name in outputs if name != "body_acc"])
     track_m = params.half_track_front_m + params.half_track_rear_m
     weights = track_weights(road, n, sensors.fs_hz, params.wheelbase_m, track_m)
-    disc = discretise(state_space(params, outputs=names, inputs="road_disp"), 1.0 / sensors.fs_hz)
     f = np.fft.rfftfreq(n, 1.0 / sensors.fs_hz)
-    h = frequency_response(disc, f) + disc.feed_vel[None] * (2j * np.pi * f)[:, None, None]
+    h = transfer_function(state_space(params, outputs=names, inputs="road_disp"), f)
     # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
     g = np.stack([np.sum(h * weights[:, None, :, i], axis=2).T for i in range(2)])  # (2, p, nf)
     gain = np.asarray(sensors.gain)[:, None]

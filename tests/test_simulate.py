@@ -15,7 +15,7 @@ from generator import (
     simulate_drives,
 )
 from generator.model import state_space
-from generator.simulate import frequency_response
+from generator.simulate import transfer_function
 
 FS = 200.0
 
@@ -36,21 +36,6 @@ def test_run_equals_lsim_for_random_inputs_and_initial_state():
     assert np.max(np.abs(y - ref) / scale) < 1e-8
 
 
-def test_drive_equals_lsim_in_the_periodic_steady_state():
-    # The drive starts in the periodic steady state of its (periodic) road: lsim from
-    # rest over two periods must agree with it over the second period, once the
-    # transient has decayed (bounce: exp(-zeta omega T) = exp(-1.45 * 20) ~ 3e-13).
-    params = presets.paper().with_deflation(fl=25)
-    drive = simulate_drives(
-        params, 1, duration_s=20, keep_road=True, outputs=("body_acc", "susp_defl"), seed=3
-    )[0]
-    ss = state_space(params, outputs=("body_acc", "susp_defl"), inputs="road_disp")
-    ref = _lsim(ss, np.tile(drive.road_m, (2, 1)))[drive.road_m.shape[0] :]
-    y = np.hstack([drive.outputs["body_acc"], drive.outputs["susp_defl"]])
-    scale = np.abs(ref).max(axis=0)
-    assert np.max(np.abs(y - ref) / scale) < 1e-8
-
-
 def test_displacement_only_realisation_has_the_papers_transfer_function():
     # H_disp(s) must equal H_z(s) + s H_zdot(s) of the (z, z') input form.
     params = presets.paper()
@@ -63,18 +48,81 @@ def test_displacement_only_realisation_has_the_papers_transfer_function():
         np.testing.assert_allclose(hb, ha[:, :4] + s * ha[:, 4:], rtol=1e-9, atol=1e-12)
 
 
-def test_discrete_frequency_response_matches_periodic_run():
-    ss = state_space(presets.paper(), inputs="road_disp")
-    disc = discretise(ss, 1 / FS)
-    n = 400
-    f = np.fft.rfftfreq(n, 1 / FS)
-    rng = np.random.default_rng(1)
-    u = rng.standard_normal((n, 4))
-    y_time = run(disc, u, periodic=True)
-    y_freq = np.fft.irfft(
-        np.einsum("fpm,mf->pf", frequency_response(disc, f), np.fft.rfft(u, axis=0).T), n=n
-    ).T
-    np.testing.assert_allclose(y_freq, y_time, atol=1e-10 * np.abs(y_time).max())
+def _fine(z, factor):
+    """A periodic multisine below Nyquist and its rate, at ``factor`` x the sample rate.
+
+    Both are exact: such a signal is known between its samples.
+    """
+    n = z.shape[0]
+    spectrum = np.fft.rfft(z, axis=0) * factor
+    omega = 2j * np.pi * np.fft.rfftfreq(n, 1 / FS)[:, None]
+    fine = np.fft.irfft(spectrum, n * factor, axis=0)
+    return fine, np.fft.irfft(spectrum * omega, n * factor, axis=0)
+
+
+def test_drive_equals_lsim_on_a_finely_sampled_road():
+    # The road is a multisine below Nyquist, known exactly between its samples.
+    # lsim's first-order hold on that road sampled 16x finer (3.2 kHz) errs by
+    # sinc^2(f / 3200 Hz): measured 7e-5 of each output's peak, and 4x less at 32x
+    # (the hold's h^2 convergence to this exact response). The tolerance, 5e-4, is
+    # failed by the 200 Hz hold the simulator used before (7 % low at 30 Hz). lsim
+    # starts from rest over two periods and is compared over the second, once the
+    # transient has decayed (bounce: exp(-zeta omega T) ~ 3e-13). The road-rate
+    # feedthrough D_vel of wheel_acc (the tyre damper) is added from the exact rate.
+    params = presets.paper().with_deflation(fl=25)
+    names = ("body_acc", "wheel_acc", "susp_defl")
+    drive = simulate_drives(params, 1, duration_s=20, keep_road=True, outputs=names, seed=3)[0]
+    factor = 16
+    ss = state_space(params, outputs=names, inputs="road_disp")
+    z, z_dot = (np.tile(x, (2, 1)) for x in _fine(drive.road_m, factor))
+    t = np.arange(z.shape[0]) / (FS * factor)
+    ref = scipy.signal.lsim((ss.A, ss.B, ss.C, ss.D), z, t, interp=True)[1] + z_dot @ ss.D_vel.T
+    ref = ref[z.shape[0] // 2 :: factor]
+    y = np.hstack([drive.outputs[name] for name in names])
+    scale = np.abs(ref).max(axis=0)
+    assert np.max(np.abs(y - ref) / scale) < 5e-4
+
+
+def test_periodic_run_equals_lsim_after_its_transient():
+    # run(periodic=True) starts in the periodic steady state of a sampled input
+    # held linear between samples: lsim (the same hold) from rest over two periods
+    # must match it over the second.
+    ss = state_space(presets.paper(), outputs=("body_acc", "susp_defl"), inputs="road_disp")
+    n = 4000
+    u = np.cumsum(np.random.default_rng(1).standard_normal((n, 4)), axis=0) * 1e-3
+    u -= np.arange(n)[:, None] / n * (u[-1] - u[0])  # no jump from the last sample to the first
+    y = run(discretise(ss, 1 / FS), u, periodic=True)
+    ref = _lsim(ss, np.tile(u, (2, 1)))[n:]
+    scale = np.abs(ref).max(axis=0)
+    assert np.max(np.abs(y - ref) / scale) < 1e-8
+
+
+def test_run_adds_the_road_rate_feedthrough_of_wheel_acc():
+    # A road cosine at 2 Hz, sampled at 2 kHz, must give the wheel acceleration of the
+    # continuous transfer function, whose road-rate term c_t z_r' / m_u (9 % of it
+    # here) run() has to include. The hold's own error on this output is the
+    # attenuation (pi f h)^2 / 3 of the road seen by the tyre spring, against the
+    # small wheel acceleration: k_t h^2 / (12 m_u) = 9e-5 (0.9 % at 200 Hz, hence the
+    # fine step); tolerance 2e-3 of the amplitude.
+    ss = state_space(presets.paper(), outputs=("wheel_acc",), inputs="road_disp")
+    fs, f0 = 2000.0, 2.0
+    t = np.arange(2000) / fs
+    u = np.zeros((t.size, 4))
+    u[:, 0] = 0.01 * np.cos(2 * np.pi * f0 * t)
+    y = run(discretise(ss, 1 / fs), u, periodic=True)
+    h = transfer_function(ss, np.array([f0]))[0, :, 0]
+    expected = 0.01 * np.real(h[None, :] * np.exp(2j * np.pi * f0 * t)[:, None])
+    assert np.max(np.abs(y - expected)) < 2e-3 * np.abs(expected).max()
+
+
+def test_transfer_function_equals_the_resolvent_with_its_feedthroughs():
+    ss = state_space(presets.paper(), outputs=("body_acc", "wheel_acc"), inputs="road_disp")
+    f = np.array([0.5, 1.1, 10.7, 40.0])
+    h = transfer_function(ss, f)
+    for k, fk in enumerate(f):
+        s = 2j * np.pi * fk
+        ref = ss.C @ np.linalg.solve(s * np.eye(14) - ss.A, ss.B) + ss.D + s * ss.D_vel
+        np.testing.assert_allclose(h[k], ref, rtol=1e-9, atol=1e-12)
 
 
 def _continuous_psd(params, road, f):
