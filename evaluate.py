@@ -40,7 +40,7 @@ from features.cli_support import (
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
-from generator.dataset import Dataset, DatasetConfig, cached, load
+from generator.dataset import Dataset, DatasetConfig, cached, episode_seeds, load
 from generator.params import ParameterError
 from generator.scenario import ranges_from_dict
 from models.baseline import ThresholdBaseline
@@ -148,11 +148,36 @@ def ssi_ms_per_window(duration_s: float, fs_hz: float, n: int = 5) -> float:
     return 1e3 * float(np.median(times))
 
 
+def shared_episodes(config: dict[str, Any], data: Dataset, split: str) -> int:
+    """Episodes of ``data`` that were in the model's ``split`` ("train" or "val").
+
+    Episode seeds depend on a dataset's master seed and index alone
+    (:func:`generator.dataset.episode_seeds`), so the checkpoint's record of the
+    split's seed and size is enough to rebuild them; 0 when it holds none.
+    """
+    meta = config.get(f"{split}_meta")
+    seeds = data.arrays.get("episode_seed")
+    if not meta or seeds is None:
+        return 0
+    return np.intersect1d(seeds, episode_seeds(meta["seed"], 0, meta["episodes"])).size
+
+
 def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdBaseline) -> int:
     splits = {"test": load(args.data)} if args.data else default_splits(args, model.config_)
     report: dict[str, Any] = {"model_path": str(args.model), "splits": {}}
     for name, data in splits.items():
         data.require_schema(SCHEMA)
+        if shared := shared_episodes(model.config_, data, "train"):
+            raise UsageError(
+                f"{data.path}: {shared} of its {len(data)} episodes are in the model's training "
+                "data; score it on a split made with another --seed"
+            )
+        if shared := shared_episodes(model.config_, data, "val"):
+            print(
+                f"warning: {data.path}: {shared} of its {len(data)} episodes are the model's "
+                "validation drives (early stopping, alarm threshold): its scores are optimistic",
+                file=sys.stderr,
+            )
         m, _, m_defl = score(model, data)
         b, _, b_defl = score(baseline, data)
         report["splits"][name] = {"path": data.path, "model": m, "baseline": b}

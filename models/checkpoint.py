@@ -128,8 +128,7 @@ def _rebuild(
     model.standardiser_ = Standardiser()
     model.standardiser_.mean_ = payload["standardiser"]["mean"].numpy().astype(np.float64)
     model.standardiser_.scale_ = payload["standardiser"]["scale"].numpy().astype(np.float64)
-    hp = model.hp
-    model.net_ = TyreNet(len(stored.names), hp.width, hp.depth, hp.dropout)
+    model.net_ = TyreNet(len(stored.names), model.width, model.depth, model.dropout)
     try:
         model.net_.load_state_dict(payload["state_dict"])
     except (RuntimeError, KeyError) as exc:

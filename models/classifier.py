@@ -44,10 +44,10 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
+from sklearn.base import BaseEstimator
 from torch import nn
 
 from features.vector import SCHEMA, FeatureSchema
@@ -96,25 +96,6 @@ class TyreNet(nn.Module):
         return self.classes(h), self.deflation(h)
 
 
-@dataclass(frozen=True)
-class Hyperparameters:
-    """Settings of :class:`TyreFaultClassifier` (see the module docstring)."""
-
-    width: int = 128
-    depth: int = 3
-    dropout: float = 0.1
-    lr: float = 5e-4
-    weight_decay: float = 1e-3
-    batch_size: int = 256
-    max_epochs: int = 300
-    patience: int = 50
-    deflation_weight: float = 1.0
-    class_balance: bool = True
-    val_fraction: float = 0.15
-    false_alarm_budget: float | None = 0.01
-    seed: int = 0
-
-
 def split_targets(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``y`` as (N, 2) ``[label, deflation_pct]`` -> integer labels and float deflations."""
     y = np.asarray(y, dtype=np.float64)
@@ -123,13 +104,37 @@ def split_targets(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return y[:, 0].astype(np.int64), y[:, 1]
 
 
-class TyreFaultClassifier:
-    """Faulty wheel and deflation from SSI features (scikit-learn conventions).
+class TyreFaultClassifier(BaseEstimator):
+    """Faulty wheel and deflation from SSI features (a scikit-learn estimator).
+
+    ``get_params``, ``set_params`` and ``sklearn.base.clone`` work as for any
+    scikit-learn estimator; the choices behind the defaults are in the module
+    docstring.
 
     Parameters
     ----------
-    **hyperparameters
-        Fields of :class:`Hyperparameters` (``width``, ``max_epochs``, ``seed`` ...).
+    width, depth : int
+        Hidden units per layer and number of hidden layers.
+    dropout : float
+        Dropout probability after every hidden layer (-).
+    lr, weight_decay : float
+        AdamW learning rate and decoupled weight decay.
+    batch_size, max_epochs, patience : int
+        Mini-batch size; most epochs; epochs without a better validation loss
+        before stopping.
+    deflation_weight : float
+        Weight of the deflation (Huber) loss against the cross-entropy (-).
+    class_balance : bool
+        Weight classes inversely to their training frequencies.
+    val_fraction : float
+        Share of the training rows held out for early stopping when ``fit`` gets
+        no validation split (-).
+    false_alarm_budget : float or None
+        Share of the validation split's healthy drives allowed to raise an alarm,
+        which sets :attr:`alarm_threshold_` (-); None for the most-probable-class
+        rule.
+    seed : int
+        Seed of every random draw of the training.
     device : str
         ``cpu`` or ``cuda``.
 
@@ -148,18 +153,43 @@ class TyreFaultClassifier:
     alarm_threshold_ : float or None
         Fault-score threshold on ``1 - p(none)`` that lets ``false_alarm_budget``
         of the validation split's healthy drives raise an alarm; None for the
-        plain most-probable-class rule.
+        plain most-probable-class rule, or when the validation split has no
+        healthy drive (with a warning).
     schema_ : FeatureSchema
         Feature schema of the training data.
     """
 
-    def __init__(self, device: str = "cpu", **hyperparameters: object) -> None:
-        self.hp = Hyperparameters(**hyperparameters)  # type: ignore[arg-type]
+    def __init__(
+        self,
+        width: int = 128,
+        depth: int = 3,
+        dropout: float = 0.1,
+        lr: float = 5e-4,
+        weight_decay: float = 1e-3,
+        batch_size: int = 256,
+        max_epochs: int = 300,
+        patience: int = 50,
+        deflation_weight: float = 1.0,
+        class_balance: bool = True,
+        val_fraction: float = 0.15,
+        false_alarm_budget: float | None = 0.01,
+        seed: int = 0,
+        device: str = "cpu",
+    ) -> None:
+        self.width = width
+        self.depth = depth
+        self.dropout = dropout
+        self.lr = lr
+        self.weight_decay = weight_decay
+        self.batch_size = batch_size
+        self.max_epochs = max_epochs
+        self.patience = patience
+        self.deflation_weight = deflation_weight
+        self.class_balance = class_balance
+        self.val_fraction = val_fraction
+        self.false_alarm_budget = false_alarm_budget
+        self.seed = seed
         self.device = device
-
-    def get_params(self) -> dict[str, object]:
-        """Hyperparameters as a plain dict (scikit-learn style)."""
-        return {**asdict(self.hp), "device": self.device}
 
     def _loss(
         self,
@@ -173,7 +203,7 @@ class TyreFaultClassifier:
         faulty = label > 0
         if faulty.any():
             pred = defl[faulty].gather(1, (label[faulty] - 1)[:, None])[:, 0]
-            loss = loss + self.hp.deflation_weight * nn.functional.huber_loss(
+            loss = loss + self.deflation_weight * nn.functional.huber_loss(
                 pred / 10.0, target[faulty] / 10.0
             )
         return loss
@@ -192,15 +222,14 @@ class TyreFaultClassifier:
         Without ``X_val``, ``val_fraction`` of the training rows (seeded) serve for
         early stopping. ``progress(epoch, train_loss, val_loss)`` is called per epoch.
         """
-        hp = self.hp
         X = np.asarray(X, dtype=np.float64)
         label, deflation = split_targets(y)
         if X.shape[1] != len(schema.names):
             raise ValueError(f"X has {X.shape[1]} features, the schema {len(schema.names)}")
-        rng = np.random.default_rng(hp.seed)
+        rng = np.random.default_rng(self.seed)
         if X_val is None:
             order = rng.permutation(len(X))
-            n_val = max(1, round(hp.val_fraction * len(X)))
+            n_val = max(1, round(self.val_fraction * len(X)))
             val_idx, train_idx = order[:n_val], order[n_val:]
             X_val, y_val = X[val_idx], np.column_stack([label[val_idx], deflation[val_idx]])
             X, label, deflation = X[train_idx], label[train_idx], deflation[train_idx]
@@ -219,21 +248,27 @@ class TyreFaultClassifier:
             torch.from_numpy(val_deflation.astype(np.float32)).to(self.device),
         ]
         weight = None
-        if hp.class_balance:
+        if self.class_balance:
             counts = np.bincount(label, minlength=len(FAULT_CLASSES)).astype(np.float64)
             w = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(counts), 0.0)
             weight = torch.tensor(w, dtype=torch.float32, device=self.device)
         # The whole training draws from torch's generator seeded with ``seed``, inside
         # fork_rng so that the caller's global random state is left untouched.
         with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(hp.seed)
+            torch.manual_seed(self.seed)
             self._train(tensors, val, weight, progress)
         self.net_.eval()
         self.alarm_threshold_ = None
         healthy = val_label == 0
-        if hp.false_alarm_budget is not None and healthy.any():
+        if self.false_alarm_budget is not None and not healthy.any():
+            warnings.warn(
+                "the validation split has no healthy drive, so no alarm threshold can be "
+                "set: the classifier falls back to the most probable class",
+                stacklevel=2,
+            )
+        elif self.false_alarm_budget is not None:
             score = 1.0 - self.predict_proba(X_val[healthy])[:, 0]
-            threshold = np.quantile(score, 1.0 - hp.false_alarm_budget, method="higher")
+            threshold = np.quantile(score, 1.0 - self.false_alarm_budget, method="higher")
             self.alarm_threshold_ = float(threshold)
         return self
 
@@ -244,20 +279,20 @@ class TyreFaultClassifier:
         weight: torch.Tensor | None,
         progress: Callable[[int, float, float], None] | None,
     ) -> None:
-        hp = self.hp
-        self.net_ = TyreNet(tensors[0].shape[1], hp.width, hp.depth, hp.dropout).to(self.device)
+        self.net_ = TyreNet(tensors[0].shape[1], self.width, self.depth, self.dropout)
+        self.net_.to(self.device)
         optimiser = torch.optim.AdamW(
-            self.net_.parameters(), lr=hp.lr, weight_decay=hp.weight_decay
+            self.net_.parameters(), lr=self.lr, weight_decay=self.weight_decay
         )
         best, best_state, waited = np.inf, None, 0
         self.history_: list[dict[str, float]] = []
         self.best_epoch_ = 0
-        for epoch in range(hp.max_epochs):
+        for epoch in range(self.max_epochs):
             self.net_.train()
             perm = torch.randperm(len(tensors[0]))
             total = 0.0
-            for start in range(0, len(perm), hp.batch_size):
-                idx = perm[start : start + hp.batch_size]
+            for start in range(0, len(perm), self.batch_size):
+                idx = perm[start : start + self.batch_size]
                 xb, lb, db = (t[idx].to(self.device) for t in tensors)
                 logits, defl = self.net_(xb)
                 loss = self._loss(logits, defl, lb, db, weight)
@@ -277,7 +312,7 @@ class TyreFaultClassifier:
                 best_state = {k: v.detach().clone() for k, v in self.net_.state_dict().items()}
             else:
                 waited += 1
-                if waited >= hp.patience:
+                if waited >= self.patience:
                     break
         if best_state is not None:
             self.net_.load_state_dict(best_state)

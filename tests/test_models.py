@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import assert_one_line_error
+from sklearn.base import clone
 
 from features.vector import SCHEMA, FeatureSchema
 from generator.dataset import DatasetConfig, generate, save
@@ -61,6 +62,28 @@ def test_classifier_learns_a_planted_signal_and_is_reproducible():
     assert np.mean(np.abs(a.predict_deflation(xt)[faulty] - yt[faulty, 1])) < 5.0
     proba = a.predict_proba(xt)
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, rtol=1e-5)
+
+
+def test_classifier_is_a_scikit_learn_estimator():
+    model = TyreFaultClassifier(width=32, max_epochs=3)
+    assert model.get_params()["width"] == 32 and model.get_params()["depth"] == 3
+    twin = clone(model).set_params(depth=1, seed=5)
+    assert (twin.depth, twin.seed, twin.width) == (1, 5, 32)
+    assert model.depth == 3  # clone copies, set_params changes the clone only
+    x, y = _synthetic(n=200)
+    twin.fit(x, y)
+    assert len(twin.net_.body) == 3  # one Linear-GELU-Dropout layer
+    with pytest.raises(ValueError, match="colour"):
+        model.set_params(colour=1)
+
+
+def test_no_healthy_validation_drive_warns_and_falls_back_to_the_argmax():
+    x, y = _synthetic(n=300)
+    faulty = y[:, 0] > 0
+    with pytest.warns(UserWarning, match="no healthy drive"):
+        model = TyreFaultClassifier(max_epochs=2).fit(x, y, X_val=x[faulty], y_val=y[faulty])
+    assert model.alarm_threshold_ is None
+    np.testing.assert_array_equal(model.predict(x), np.argmax(model.predict_proba(x), axis=1))
 
 
 def test_baseline_finds_the_planted_signal():
@@ -194,6 +217,7 @@ def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
         "--json",
     )
     assert result.returncode == 0, result.stderr
+    assert "val.npz: 60 of its 60 episodes are the model's validation drives" in result.stderr
     metrics = json.loads((report / "metrics.json").read_text())
     split = metrics["splits"]["test"]
     for key in (
@@ -233,6 +257,8 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
     assert_one_line_error(cli("train.py", "--train", str(tmp_path / "missing.npz")), "no such file")
     same = str(folder / "train.npz")
     assert_one_line_error(cli("train.py", "--train", same, "--val", same), "also in the training")
+    scored_on_train = cli("evaluate.py", "--model", model, "--data", same)
+    assert_one_line_error(scored_on_train, "train.npz: 150 of its 150 episodes are in the model's")
     assert_one_line_error(cli("train.py", "--epochs", "0"), "--epochs")
     # Checked before any data are generated: these must fail at once.
     assert_one_line_error(cli("train.py", "--name", "", timeout=60), "--name")
