@@ -1,9 +1,9 @@
 """Diagnosing recorded drives: CSV files in, one verdict per file out.
 
 A recording is read and checked (:func:`features.recording.read_recording`),
-resampled to the rate the model was trained at, and cut into consecutive windows
-of the training length (a record shorter than one window but at least
-:data:`features.recording.MIN_DURATION_S` long is analysed whole). Each window is
+resampled to the rate the model was trained at, and cut into windows of the
+training length that cover it (:func:`windows`; a record shorter than two windows
+but at least :data:`features.recording.MIN_DURATION_S` long is analysed whole). Each window is
 identified by SSI and diagnosed; the verdict averages the windows' class
 probabilities, the deflation is the median over the windows that agree with it,
 and the spread across windows is reported. Features far outside the training
@@ -45,11 +45,18 @@ def resample(recording: Recording, fs_hz: float) -> np.ndarray:
 
 
 def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:
-    """Consecutive windows of ``window_s``; the whole record if it is shorter than two."""
+    """Windows of ``window_s`` that cover the whole record; the record itself if shorter than two.
+
+    A record of ``N`` samples gets ``ceil(N / n)`` windows of ``n`` samples, spread
+    evenly from its start to its end: consecutive when ``N`` is a multiple of
+    ``n``, overlapping a little otherwise, so no sample is left out.
+    """
     n = round(window_s * fs_hz)
     if acc.shape[0] < 2 * n:
         return [acc]
-    return [acc[k : k + n] for k in range(0, acc.shape[0] - n + 1, n)]
+    count = -(-acc.shape[0] // n)
+    starts = np.round(np.linspace(0, acc.shape[0] - n, count)).astype(int)
+    return [acc[k : k + n] for k in starts]
 
 
 def out_of_distribution(model: Any, features: np.ndarray) -> list[str]:

@@ -15,7 +15,7 @@ from generator import presets, simulate_drive
 from generator.dataset import DatasetConfig, generate
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
-from models.recordings import majority
+from models.recordings import majority, windows
 
 
 @pytest.fixture(scope="module")
@@ -224,8 +224,21 @@ def test_long_record_is_analysed_in_windows(model_path, tmp_path):
     write_recording(Recording(acc=drive.acc, fs_hz=200.0), tmp_path / "long.csv")
     result, out = _predict(model_path, tmp_path / "long.csv")
     assert result.returncode == 0, result.stderr
-    assert out[0]["windows"] == 3
+    assert out[0]["windows"] == 4  # 40 s windows over 130 s: the last 10 s are not dropped
     assert set(out[0]["spread"]) == {"agreeing_windows", "deflation_std_pct", "probability_std"}
+
+
+@pytest.mark.parametrize("n_samples", [8000, 8001, 15999, 16000, 26000, 31999])
+def test_windows_cover_the_whole_record(n_samples):
+    acc = np.arange(n_samples, dtype=float)[:, None] * np.ones(4)
+    parts = windows(acc, 200.0, 40.0)  # 8000 samples per window
+    if n_samples < 16000:
+        assert len(parts) == 1 and parts[0].shape[0] == n_samples
+        return
+    assert len(parts) == -(-n_samples // 8000)
+    assert all(p.shape == (8000, 4) for p in parts)
+    covered = np.unique(np.concatenate([p[:, 0] for p in parts]))
+    np.testing.assert_array_equal(covered, np.arange(n_samples))
 
 
 def test_baseline_can_be_asked_for(model_path, clean):
