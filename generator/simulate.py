@@ -183,7 +183,8 @@ def transfer_function(ss: StateSpace, f_hz: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray, shape (nf, p, m), complex
-        Output per unit input, in the units of the outputs per input unit.
+        Outputs per unit input (for ``inputs="road_disp"``: m/s^2 or m per m of
+        road height).
     """
     lam, vec = np.linalg.eig(ss.A)
     p, m = ss.C.shape[0], ss.B.shape[1]
