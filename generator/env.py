@@ -168,19 +168,23 @@ class TyreFaultEnv(gym.Env):
         return self._observe(self.scenario, self.np_random), self._info()
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        scenario = self._current()
+        self._current()
         if not self.action_space.contains(action):
             raise ParameterError(f"action must be an integer in 0..4, got {action!r}")
-        correct = int(action) == scenario.label
+        info = self._diagnosis_info(int(action))
+        obs = np.zeros(self.observation_space.shape, dtype=np.float32)
+        return obs, float(info["correct"]), True, False, info
+
+    def _diagnosis_info(self, action: int) -> dict[str, Any]:
+        """``info`` after a diagnosis: the truth, ``correct`` and ``deflation_error_pct``."""
         info = self._info()
-        info["correct"] = correct
+        info["correct"] = action == info["label"]
         info["deflation_error_pct"] = (
             None
             if self.predicted_deflation_pct is None
-            else abs(self.predicted_deflation_pct - scenario.deflation_pct)
+            else abs(self.predicted_deflation_pct - info["deflation_pct"])
         )
-        obs = np.zeros(self.observation_space.shape, dtype=np.float32)
-        return obs, float(correct), True, False, info
+        return info
 
 
 class TyreFaultOnlineEnv(TyreFaultEnv):
@@ -212,8 +216,11 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
     ``terminated`` on any declaration; ``truncated`` after ``max_windows`` windows.
 
     ## Info
-    As :class:`TyreFaultEnv`, plus ``t_s`` (time at the window's end),
-    ``leak_start_s``, ``leak_rate_pct_per_min`` and the current ``deflation_pct``.
+    As :class:`TyreFaultEnv`, for the current window: ``deflation_pct`` at its
+    mid-point, and ``wheel`` and ``label`` (the action rewarded at its end) naming
+    the leaking tyre once its leak has begun, "none" and 0 before. Plus ``t_s``
+    (time at the window's end), ``leak_wheel`` (the tyre that leaks in this
+    episode, or "none"), ``leak_start_s`` and ``leak_rate_pct_per_min``.
 
     ## Arguments
     Those of :class:`TyreFaultEnv` and ``max_windows`` (20), ``alarm_pct`` (20),
@@ -273,9 +280,14 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         )
 
     def _info(self) -> dict[str, Any]:
+        assert self.scenario is not None
         info = super()._info()
+        t_end = (self._t + 1) * self.duration_s
+        if self._deflation_at(t_end) == 0:  # no leak yet: the car is healthy so far
+            info.update(wheel="none", label=0)
         info.update(
-            t_s=(self._t + 1) * self.duration_s,
+            t_s=t_end,
+            leak_wheel=self.scenario.wheel,
             leak_start_s=float(self._leak_start_s),
             leak_rate_pct_per_min=self._leak_rate,
         )
@@ -285,6 +297,7 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         gym.Env.reset(self, seed=seed)
+        self.predicted_deflation_pct = None
         options = dict(options or {})
         pinned_deflation = {"deflation_pct", "tyre_deflation_pct"} & options.keys()
         if pinned_deflation:
@@ -319,7 +332,7 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         if not self.action_space.contains(action):
             raise ParameterError(f"action must be an integer in 0..4, got {action!r}")
         if int(action) != 0:
-            info = self._info()
+            info = self._diagnosis_info(int(action))
             reward = self._declaration_reward(int(action))
             obs = np.zeros(self.observation_space.shape, dtype=np.float32)
             return obs, reward, True, False, info

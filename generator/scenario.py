@@ -259,21 +259,67 @@ def draw_scenario(
         "noise": float(rng.uniform(*r.noise)),
         "gain": quad(1 - r.gain_error_pct / 100, 1 + r.gain_error_pct / 100),
         "car_id": -1 if r.car_ids is None else int(rng.integers(*r.car_ids)),
-        "car_spread_pct": 0.0 if r.car_ids is None else r.car_spread_pct,
     }
     draws.update(pinned)
+    if "car_spread_pct" not in pinned:
+        # A pinned pool car is a pool car, whether or not the ranges draw from a pool.
+        pool_car = int(draws["car_id"]) >= 0  # type: ignore[call-overload]
+        draws["car_spread_pct"] = r.car_spread_pct if pool_car else 0.0
     wheel = str(draws["wheel"]).lower()
     if wheel not in FAULT_CLASSES:
         raise ParameterError(f"wheel must be one of {', '.join(FAULT_CLASSES)}, got {wheel!r}")
-    draws["wheel"] = wheel
-    if wheel == "none":
-        draws["deflation_pct"] = 0.0
-    if "tyre_deflation_pct" not in pinned and wheel != "none":
+    draws["wheel"], draws["deflation_pct"] = _fault_labels(
+        wheel, faulty_wheel, draws["deflation_pct"], pinned, r.healthy_scatter_pct
+    )
+    if "tyre_deflation_pct" not in pinned and draws["wheel"] != "none":
         tyres = list(draws["tyre_deflation_pct"])  # type: ignore[arg-type]
-        tyres[CORNERS.index(wheel)] = float(draws["deflation_pct"])  # type: ignore[arg-type]
+        tyres[CORNERS.index(str(draws["wheel"]))] = float(draws["deflation_pct"])  # type: ignore[arg-type]
         draws["tyre_deflation_pct"] = tuple(tyres)
     for name in ("speed_kmh", "payload_kg", "noise", "deflation_pct", "car_spread_pct"):
         draws[name] = float(draws[name])  # type: ignore[arg-type]
     draws["car_id"] = int(draws["car_id"])  # type: ignore[arg-type]
     draws["road_class"] = str(draws["road_class"]).upper()
     return Scenario(**draws)  # type: ignore[arg-type]
+
+
+def _fault_labels(
+    wheel: str,
+    drawn_faulty_wheel: str,
+    deflation: object,
+    pinned: Mapping[str, object],
+    healthy_scatter_pct: float,
+) -> tuple[str, float]:
+    """The labels ``(wheel, deflation_pct)`` that agree with what ``pinned`` asks for.
+
+    A pinned ``deflation_pct`` above 0 makes the car faulty (at the drawn wheel,
+    unless ``wheel`` is pinned too). Pinned ``tyre_deflation_pct`` decide the
+    labels: the most deflated tyre is the faulty one if it has lost more than the
+    healthy scatter, and the car is healthy otherwise; a pinned ``wheel`` or
+    ``deflation_pct`` that contradicts them is refused.
+    """
+    if "tyre_deflation_pct" in pinned:
+        tyres = tuple(float(d) for d in pinned["tyre_deflation_pct"])  # type: ignore[attr-defined]
+        if len(tyres) != 4:
+            raise ParameterError(f"tyre_deflation_pct needs 4 values, got {len(tyres)}")
+        worst = int(np.argmax(tyres))
+        faulty = tyres[worst] > healthy_scatter_pct
+        implied = (CORNERS[worst], tyres[worst]) if faulty else ("none", 0.0)
+        if ("wheel" in pinned and wheel != implied[0]) or (
+            "deflation_pct" in pinned and float(deflation) != implied[1]  # type: ignore[arg-type]
+        ):
+            raise ParameterError(
+                f"tyre_deflation_pct {tyres} make the labels wheel={implied[0]!r}, "
+                f"deflation_pct={implied[1]:g} (a tyre is faulty beyond the "
+                f"{healthy_scatter_pct:g} % healthy scatter); pin those or nothing"
+            )
+        return implied
+    if "deflation_pct" in pinned:
+        pinned_deflation = float(deflation)  # type: ignore[arg-type]
+        if "wheel" not in pinned:
+            wheel = drawn_faulty_wheel if pinned_deflation > 0 else "none"
+        elif wheel == "none" and pinned_deflation != 0:
+            raise ParameterError(
+                f"wheel 'none' with deflation_pct={pinned_deflation:g}: a healthy car has no "
+                "deflated tyre (pin a wheel, or tyre_deflation_pct)"
+            )
+    return wheel, 0.0 if wheel == "none" else float(deflation)  # type: ignore[arg-type]

@@ -149,34 +149,25 @@ def test_features_observation_follows_schema():
     assert np.all(np.isfinite(obs))
 
 
-_FRONT_GAP = pytest.mark.xfail(
-    strict=True,
-    reason="open (issue 3): corner-space SSI often misses the healthy car's front wheel-hop "
-    "modes, so there is no healthy value to compare with; the axle features show the "
-    "deflated front wheel (test_deflated_wheel_shows_at_its_corner_in_the_axle_features)",
-)
-
-
-@pytest.mark.parametrize(
-    "wheel",
-    [pytest.param("fl", marks=_FRONT_GAP), pytest.param("fr", marks=_FRONT_GAP), "rl", "rr"],
-)
+@pytest.mark.parametrize("wheel", ["fl", "fr", "rl", "rr"])
 def test_deflated_wheel_lowers_its_hop_frequency_in_the_features(wheel):
-    # Noise off, 40 km/h, class B: over five road seeds the labelled wheel-hop
+    # Noise off, 40 km/h, class B: over ten road seeds the labelled wheel-hop
     # frequency of a 40 %-deflated wheel (model: -14 %) sits clearly below that of
     # the healthy car on the same roads; single 60 s drives still scatter by a few
-    # percent, so the test compares medians.
+    # percent, and corner-space SSI misses a front wheel's mode in about a quarter
+    # of the drives (issue 3), so the test compares medians of the drives where it
+    # was found.
     env = TyreFaultEnv(duration_s=60.0, observation="features")
     pins = {"speed_kmh": 40.0, "road_class": "B", "noise": 0.0, "payload_kg": 0.0}
     column = SCHEMA.index(f"wheel_{wheel}.f_hz")
     found = SCHEMA.index(f"wheel_{wheel}.found")
     healthy, faulty = [], []
-    for seed in range(5):
+    for seed in range(10):
         h, _ = env.reset(seed=seed, options={**pins, "wheel": "none"})
         f, _ = env.reset(seed=seed, options={**pins, "wheel": wheel, "deflation_pct": 40.0})
         healthy.append(h[column] if h[found] else np.nan)
         faulty.append(f[column] if f[found] else np.nan)
-    assert np.sum(np.isfinite(faulty)) >= 4
+    assert np.sum(np.isfinite(faulty)) >= 7
     assert np.nanmedian(faulty) < 0.95 * np.nanmedian(healthy)
 
 
@@ -209,6 +200,27 @@ def test_deflated_wheel_shows_at_its_corner_in_the_axle_features(wheel, speed_km
     assert np.median(faulty, axis=0)[2] < 0.99 * np.median(healthy, axis=0)[2]
 
 
+def test_pinned_faults_and_cars_make_consistent_labels():
+    env = TyreFaultEnv(duration_s=4.0)
+    for seed in range(12):  # some of these seeds draw a healthy car
+        _, info = env.reset(seed=seed, options={"deflation_pct": 30.0})
+        assert info["wheel"] != "none" and info["deflation_pct"] == 30.0
+        assert info["tyre_deflation_pct"][info["label"] - 1] == 30.0
+    _, info = env.reset(seed=0, options={"tyre_deflation_pct": (0.0, 1.0, 35.0, -2.0)})
+    assert (info["wheel"], info["label"], info["deflation_pct"]) == ("rl", 3, 35.0)
+    _, info = env.reset(seed=0, options={"tyre_deflation_pct": (3.0, 1.0, 0.0, -2.0)})
+    assert (info["wheel"], info["deflation_pct"]) == ("none", 0.0)
+    with pytest.raises(ParameterError, match="tyre_deflation_pct"):
+        env.reset(seed=0, options={"wheel": "fl", "tyre_deflation_pct": (0.0, 0.0, 35.0, 0.0)})
+    with pytest.raises(ParameterError, match="healthy car"):
+        env.reset(seed=0, options={"wheel": "none", "deflation_pct": 30.0})
+    # A pinned pool car is that car, even when the ranges draw no pool.
+    _, info = env.reset(seed=0, options={"car_id": 5, "payload_kg": 0.0})
+    pool_car = env.unwrapped.scenario.vehicle(env.unwrapped.vehicle)
+    assert info["car_spread_pct"] > 0
+    assert pool_car.sprung_mass_kg != env.unwrapped.vehicle.sprung_mass_kg
+
+
 def test_online_episode_leaks_and_rewards_a_timely_declaration():
     env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=6)
     pins = {"wheel": "rl", "leak_start_s": 0.0, "leak_rate_pct_per_min": 120.0}
@@ -224,6 +236,20 @@ def test_online_episode_leaks_and_rewards_a_timely_declaration():
     env.reset(seed=2, options=pins)
     _, reward, terminated, _, _ = env.step(1)  # declare fl: false alarm
     assert terminated and reward == -1.0
+
+
+def test_online_labels_name_the_leaking_tyre_only_once_it_leaks():
+    env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=6)
+    pins = {"wheel": "fl", "leak_start_s": 12.0, "leak_rate_pct_per_min": 120.0}
+    _, info = env.reset(seed=0, options=pins)
+    assert (info["label"], info["wheel"], info["leak_wheel"]) == (0, "none", "fl")
+    env.unwrapped.predicted_deflation_pct = 5.0
+    _, info = env.reset(seed=0, options=pins)
+    assert env.unwrapped.predicted_deflation_pct is None  # cleared on reset
+    labels = [info["label"]] + [env.step(0)[4]["label"] for _ in range(2)]
+    assert labels == [0, 0, 1]  # windows end at 5, 10, 15 s; the leak starts at 12 s
+    _, reward, _, _, info = env.step(1)
+    assert reward > 0 and info["correct"] and info["deflation_error_pct"] is None
 
 
 def test_online_episode_truncates_at_drive_length():
