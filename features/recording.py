@@ -198,13 +198,16 @@ def _uniform(
             f"{100 * deviation[worst]:.1f} % from the median {dt:.6g} s (a gap or non-uniform "
             "sampling; at most 1 % jitter is accepted)"
         )
+    # The grid's step is the mean one, so that it spans the record exactly: a median
+    # step above the mean would run the grid past the last sample.
+    mean_dt = float(time[-1] - time[0]) / (time.size - 1)
     if deviation[worst] > 1e-6:
-        grid = time[0] + dt * np.arange(time.size)
+        grid = time[0] + mean_dt * np.arange(time.size)
         acc = np.column_stack([np.interp(grid, time, acc[:, c]) for c in range(acc.shape[1])])
         warnings.append(
             f"sampling jitter up to {100 * deviation[worst]:.2f} %: resampled onto a uniform grid"
         )
-    return acc, _snapped_rate(1.0 / dt)
+    return acc, _snapped_rate(1.0 / mean_dt)
 
 
 def _snapped_rate(rate_hz: float) -> float:

@@ -52,6 +52,7 @@ from torch import nn
 
 from features.vector import SCHEMA, FeatureSchema
 from generator.scenario import FAULT_CLASSES
+from models.metrics import alarm_threshold
 
 
 class Standardiser:
@@ -268,8 +269,7 @@ class TyreFaultClassifier(BaseEstimator):
             )
         elif self.false_alarm_budget is not None:
             score = 1.0 - self.predict_proba(X_val[healthy])[:, 0]
-            threshold = np.quantile(score, 1.0 - self.false_alarm_budget, method="higher")
-            self.alarm_threshold_ = float(threshold)
+            self.alarm_threshold_ = alarm_threshold(score, self.false_alarm_budget)
         return self
 
     def _train(

@@ -72,6 +72,18 @@ FALSE_ALARM_BUDGETS = (0.02, 0.05, 0.10)
 """False-alarm rates at which :func:`operating_points` reports the detection rate."""
 
 
+def alarm_threshold(healthy_scores: np.ndarray, budget: float) -> float:
+    """The fault-score threshold that ``budget`` of the healthy drives exceed.
+
+    With ``n`` healthy scores, exactly ``floor(budget * n)`` of them (ties aside)
+    lie strictly above the threshold returned, which is the rule ``score >
+    threshold`` of every alarm in this project.
+    """
+    ordered = np.sort(np.asarray(healthy_scores, dtype=np.float64))
+    allowed = int(np.floor(budget * ordered.size + 1e-9))
+    return float(ordered[ordered.size - allowed - 1]) if allowed < ordered.size else -np.inf
+
+
 def operating_points(label: np.ndarray, deflation: np.ndarray, p_none: np.ndarray) -> list[dict]:
     """Detection rates when the alarm threshold is set for a given false-alarm rate.
 
@@ -87,7 +99,7 @@ def operating_points(label: np.ndarray, deflation: np.ndarray, p_none: np.ndarra
     for budget in FALSE_ALARM_BUDGETS:
         if healthy.size == 0 or not faulty.any():
             break
-        threshold = float(np.quantile(healthy, 1.0 - budget))
+        threshold = alarm_threshold(healthy, budget)
         alarm = score > threshold
         bins = []
         for lo, hi in DEFLATION_BINS:

@@ -2,11 +2,12 @@
 
 A recording is read and checked (:func:`features.recording.read_recording`),
 resampled to the rate the model was trained at, and cut into windows of the
-training length that cover it (:func:`windows`; a record shorter than two windows
-but at least :data:`features.recording.MIN_DURATION_S` long is analysed whole). Each window is
-identified by SSI and diagnosed; the verdict averages the windows' class
-probabilities, the deflation is the median over the windows that agree with it,
-and the spread across windows is reported. Features far outside the training
+training length that cover it (:func:`windows`; a record shorter than one window
+but at least :data:`features.recording.MIN_DURATION_S` long is analysed whole).
+Each window is identified by SSI and diagnosed by the predictor's own rule (``predict``: the
+classifier's alarm threshold); the verdict is the windows' majority
+(:func:`majority`), the deflation the median over the windows that agree with
+it, and the spread across windows is reported. Features far outside the training
 distribution raise an out-of-distribution warning instead of a confident answer,
 and so does a sensor whose gain, checked against the rigid-body constraint of the
 body (:mod:`features.gains`), is off by more than :data:`GAIN_WARNING`.
@@ -45,14 +46,15 @@ def resample(recording: Recording, fs_hz: float) -> np.ndarray:
 
 
 def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:
-    """Windows of ``window_s`` that cover the whole record; the record itself if shorter than two.
+    """Windows of ``window_s`` that cover the whole record; the record itself if shorter.
 
-    A record of ``N`` samples gets ``ceil(N / n)`` windows of ``n`` samples, spread
-    evenly from its start to its end: consecutive when ``N`` is a multiple of
-    ``n``, overlapping a little otherwise, so no sample is left out.
+    A record of ``N >= n`` samples gets ``ceil(N / n)`` windows of ``n`` samples,
+    spread evenly from its start to its end: consecutive when ``N`` is a multiple
+    of ``n``, overlapping otherwise, so that every window is as long as the
+    model's training windows and no sample is left out.
     """
     n = round(window_s * fs_hz)
-    if acc.shape[0] < 2 * n:
+    if acc.shape[0] <= n:
         return [acc]
     count = -(-acc.shape[0] // n)
     starts = np.round(np.linspace(0, acc.shape[0] - n, count)).astype(int)
@@ -78,7 +80,11 @@ def gain_warnings(gains: list[np.ndarray | None]) -> list[str]:
             "should vanish in the wheel band): check the channel order and signs; "
             "analysed as measured"
         ]
-    relative = np.median(gains, axis=0) - 1.0
+    log_gain = np.log(np.median(gains, axis=0))
+    # Each sensor against the geometric mean of the other three (the estimates are
+    # relative to all four, which would hide a quarter of one sensor's error).
+    others = (log_gain.sum() - log_gain) / (log_gain.size - 1)
+    relative = np.exp(log_gain - others) - 1.0
     k = int(np.argmax(np.abs(relative)))
     if abs(relative[k]) <= GAIN_WARNING:
         return []

@@ -15,7 +15,7 @@ from generator import presets, simulate_drive
 from generator.dataset import DatasetConfig, generate
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
-from models.recordings import majority, windows
+from models.recordings import gain_warnings, majority, windows
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +125,20 @@ def test_jitter_within_one_percent_is_resampled_with_a_warning(clean, tmp_path):
     np.testing.assert_allclose(rec.fs_hz, 200.0, rtol=1e-4)
 
 
+def test_a_jittered_grid_spans_the_record_and_holds_no_sample(tmp_path):
+    # Steps of 5.00, 5.03, 5.03 ms: the median step (5.03) exceeds the mean (5.02),
+    # so a grid at the median step would run past the last time stamp.
+    steps = np.resize([0.005, 0.00503, 0.00503], 5999)
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    acc = np.sin(2 * np.pi * 3.0 * t)[:, None] * [1.0, 0.9, 0.8, 0.7]
+    rows = [[repr(float(v)) for v in (tk, *a)] for tk, a in zip(t, acc, strict=True)]
+    rec = read_recording(_write(tmp_path / "clock.csv", ["time", "fl", "fr", "rl", "rr"], rows))
+    assert any("jitter" in w for w in rec.warnings)
+    np.testing.assert_allclose(rec.fs_hz, 5999 / t[-1])
+    np.testing.assert_allclose(rec.acc[-1], acc[-1], atol=1e-12)
+    assert not np.allclose(rec.acc[-2], rec.acc[-1])
+
+
 @pytest.mark.parametrize(
     ("mutate", "message"),
     [
@@ -211,12 +225,20 @@ def test_sensor_gain_and_channel_order_problems_are_reported(model_path, clean, 
     rl = header.index("rl")
     hot = [[*r[:rl], repr(float(r[rl]) * 1.25), *r[rl + 1 :]] for r in rows]
     _, [verdict] = _predict(model_path, _write(tmp_path / "hot.csv", header, hot))
-    assert any("sensor rl reads +" in w and "rigid-body check" in w for w in verdict["warnings"])
+    assert any("sensor rl reads +25 %" in w and "rigid-body" in w for w in verdict["warnings"])
     swapped = [h.replace("fl", "tmp").replace("fr", "fl").replace("tmp", "fr") for h in header]
     _, [verdict] = _predict(model_path, _write(tmp_path / "swapped.csv", swapped, rows))
     assert any("check the channel order and signs" in w for w in verdict["warnings"])
     _, [verdict] = _predict(model_path, clean)
     assert not any("rigid" in w for w in verdict["warnings"])
+
+
+def test_a_sensor_is_judged_against_the_other_three():
+    # Gains are estimated relative to the geometric mean of all four: one sensor 12 %
+    # hot shows as 1.12^(3/4) = +8.9 % there, but is 12 % off against the others.
+    gains = np.array([1.12, 1.0, 1.0, 1.0]) / 1.12**0.25
+    assert gain_warnings([gains])[0].startswith("sensor fl reads +12 % against the others")
+    assert gain_warnings([np.array([1.05, 1.0, 1.0, 1.0]) / 1.05**0.25]) == []
 
 
 def test_long_record_is_analysed_in_windows(model_path, tmp_path):
@@ -228,11 +250,11 @@ def test_long_record_is_analysed_in_windows(model_path, tmp_path):
     assert set(out[0]["spread"]) == {"agreeing_windows", "deflation_std_pct", "probability_std"}
 
 
-@pytest.mark.parametrize("n_samples", [8000, 8001, 15999, 16000, 26000, 31999])
+@pytest.mark.parametrize("n_samples", [7000, 8000, 8001, 15999, 16000, 26000, 31999])
 def test_windows_cover_the_whole_record(n_samples):
     acc = np.arange(n_samples, dtype=float)[:, None] * np.ones(4)
     parts = windows(acc, 200.0, 40.0)  # 8000 samples per window
-    if n_samples < 16000:
+    if n_samples <= 8000:
         assert len(parts) == 1 and parts[0].shape[0] == n_samples
         return
     assert len(parts) == -(-n_samples // 8000)

@@ -14,7 +14,7 @@ from generator.scenario import ScenarioRanges
 from models.baseline import ThresholdBaseline
 from models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from models.classifier import TyreFaultClassifier
-from models.metrics import scores
+from models.metrics import alarm_threshold, scores
 
 
 def _synthetic(n=1000, seed=0):
@@ -75,6 +75,23 @@ def test_classifier_is_a_scikit_learn_estimator():
     assert len(twin.net_.body) == 3  # one Linear-GELU-Dropout layer
     with pytest.raises(ValueError, match="colour"):
         model.set_params(colour=1)
+
+
+@pytest.mark.parametrize(
+    ("n", "budget", "alarms"),
+    [(200, 0.01, 2), (100, 0.01, 1), (205, 0.01, 2), (181, 0.02, 3), (50, 0.0, 0), (100, 0.29, 29)],
+)
+def test_alarm_threshold_lets_the_budget_of_healthy_drives_alarm(n, budget, alarms):
+    scores_ = np.random.default_rng(n).random(n)
+    assert np.sum(scores_ > alarm_threshold(scores_, budget)) == alarms
+
+
+def test_classifier_threshold_spends_its_false_alarm_budget_on_validation():
+    x, y = _synthetic(n=1200)
+    xv, yv = _synthetic(n=1000, seed=4)
+    model = TyreFaultClassifier(max_epochs=3, false_alarm_budget=0.02).fit(x, y, xv, yv)
+    healthy = yv[:, 0] == 0
+    assert np.sum(model.predict(xv[healthy]) > 0) == int(0.02 * healthy.sum())
 
 
 def test_no_healthy_validation_drive_warns_and_falls_back_to_the_argmax():
