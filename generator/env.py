@@ -85,7 +85,10 @@ class TyreFaultEnv(gym.Env):
     arguments, e.g. ``healthy_share=0.5``). ``duration_s`` (60) and ``fs_hz``
     (200): the window. ``observation``: ``raw`` or ``features``.
     ``reset(options=...)`` pins any scenario field, e.g. ``{"wheel": "fl",
-    "deflation_pct": 30, "speed_kmh": 40, "road_class": "B"}``.
+    "deflation_pct": 30, "speed_kmh": 40, "road_class": "B"}``; the labels follow
+    what is pinned (:func:`generator.scenario.draw_scenario`): a ``deflation_pct``
+    above 0 alone makes the car faulty at the drawn wheel, and pinned
+    ``tyre_deflation_pct`` decide ``wheel`` and ``deflation_pct``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}

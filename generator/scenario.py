@@ -231,7 +231,16 @@ def draw_scenario(
     """Draw a scenario; ``pinned`` fixes any of its fields (e.g. ``{"wheel": "fl"}``).
 
     Every draw is made whether pinned or not, so pinning one value leaves all the
-    others as they would have been for the same generator state.
+    others as they would have been for the same generator state. The fault labels
+    (``wheel``, ``deflation_pct``) always agree with the tyres simulated: see
+    :func:`_fault_labels` for how pinned values decide them.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown field, an unknown wheel, or pinned values that contradict
+        each other (a healthy car with a deflation, tyre deflations that name
+        another wheel or deflation than the pinned ones).
     """
     pinned = dict(pinned or {})
     unknown = sorted(set(pinned) - set(PINNABLE))
