@@ -7,7 +7,7 @@ Architecture and choices
   of modes that were not found (NaN) become 0 after standardisation, i.e. the
   training mean; their ``found`` masks stay inputs.
 - Body: an MLP, ``depth`` hidden layers of ``width`` units (default 3 x 128) with
-  GELU and dropout 0.1. The inputs are few, tabular and noisy, so the net must
+  GELU and dropout 0.3. The inputs are few, tabular and noisy, so the net must
   be small and regularised: on the first feature schema (``ssi-modes/1``, no axle
   forces) 2 x 128 with dropout 0.1 and weight decay 1e-4 over-fitted within 60
   epochs, 3 x 64 with dropout 0.2, weight decay 1e-3 and learning rate 5e-4 did
@@ -18,7 +18,12 @@ Architecture and choices
   before, every car id drove the base car), 3 x 64 with dropout 0.2 reached a
   validation macro-F1 of 0.951, 3 x 128 0.962 and 3 x 128 with dropout 0.1
   0.965 (2 x 256: 0.955, learning rate 1e-3: 0.955, weight decay 1e-4: 0.951),
-  chosen on the validation split alone.
+  chosen on the validation split alone. Once drives were simulated exactly
+  (the continuous transfer function instead of a first-order hold), the mean
+  validation macro-F1 over three training seeds was 0.950 with dropout 0.1,
+  0.959 / 0.960 / 0.961 with 0.2 / 0.3 / 0.4 (0.956 for 4 x 128, 0.956 for
+  3 x 256 with 0.3, 0.950 with weight decay 1e-2); seeds alone move a single
+  run by +-0.005, so dropout became 0.3.
 - Heads: 5 class logits (none, fl, fr, rl, rr) and 4 deflation outputs, one per
   wheel (%). The deflation reported is that of the predicted wheel (0 for
   "none"); only the true wheel's output is trained, on faulty drives.
@@ -164,7 +169,7 @@ class TyreFaultClassifier(BaseEstimator):
         self,
         width: int = 128,
         depth: int = 3,
-        dropout: float = 0.1,
+        dropout: float = 0.3,
         lr: float = 5e-4,
         weight_decay: float = 1e-3,
         batch_size: int = 256,
