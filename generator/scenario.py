@@ -301,7 +301,8 @@ def _fault_labels(
     """The labels ``(wheel, deflation_pct)`` that agree with what ``pinned`` asks for.
 
     A pinned ``deflation_pct`` above 0 makes the car faulty (at the drawn wheel,
-    unless ``wheel`` is pinned too). Pinned ``tyre_deflation_pct`` decide the
+    unless ``wheel`` is pinned too), and one of 0 or below healthy; a pinned wheel
+    must agree with it. Pinned ``tyre_deflation_pct`` decide the
     labels: the most deflated tyre is the faulty one if it has lost more than the
     healthy scatter, and the car is healthy otherwise; a pinned ``wheel`` or
     ``deflation_pct`` that contradicts them is refused.
@@ -326,9 +327,9 @@ def _fault_labels(
         pinned_deflation = float(deflation)  # type: ignore[arg-type]
         if "wheel" not in pinned:
             wheel = drawn_faulty_wheel if pinned_deflation > 0 else "none"
-        elif wheel == "none" and pinned_deflation != 0:
+        elif (wheel == "none") != (pinned_deflation <= 0):
             raise ParameterError(
-                f"wheel 'none' with deflation_pct={pinned_deflation:g}: a healthy car has no "
-                "deflated tyre (pin a wheel, or tyre_deflation_pct)"
+                f"wheel {wheel!r} with deflation_pct={pinned_deflation:g}: a faulty tyre has "
+                "lost pressure and a healthy car has none (or pin tyre_deflation_pct)"
             )
     return wheel, 0.0 if wheel == "none" else float(deflation)  # type: ignore[arg-type]

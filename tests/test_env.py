@@ -212,8 +212,12 @@ def test_pinned_faults_and_cars_make_consistent_labels():
     assert (info["wheel"], info["deflation_pct"]) == ("none", 0.0)
     with pytest.raises(ParameterError, match="tyre_deflation_pct"):
         env.reset(seed=0, options={"wheel": "fl", "tyre_deflation_pct": (0.0, 0.0, 35.0, 0.0)})
-    with pytest.raises(ParameterError, match="healthy car"):
-        env.reset(seed=0, options={"wheel": "none", "deflation_pct": 30.0})
+    for contradiction in (
+        {"wheel": "none", "deflation_pct": 30.0},
+        {"wheel": "fl", "deflation_pct": 0},
+    ):
+        with pytest.raises(ParameterError, match="lost pressure"):
+            env.reset(seed=0, options=contradiction)
     # A pinned pool car is that car, even when the ranges draw no pool.
     _, info = env.reset(seed=0, options={"car_id": 5, "payload_kg": 0.0})
     pool_car = env.unwrapped.scenario.vehicle(env.unwrapped.vehicle)
