@@ -172,6 +172,14 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
                 f"{data.path}: {shared} of its {len(data)} episodes are in the model's training "
                 "data; score it on a split made with another --seed"
             )
+        window = (data.meta["config"].get("duration_s"), data.meta["config"].get("fs_hz"))
+        trained = (model.config_.get("duration_s"), model.config_.get("fs"))
+        if None not in (*window, *trained) and window != trained:
+            print(
+                f"warning: {data.path}: windows of {window[0]:g} s at {window[1]:g} Hz, the model "
+                f"was trained on {trained[0]:g} s at {trained[1]:g} Hz: scores not comparable",
+                file=sys.stderr,
+            )
         if shared := shared_episodes(model.config_, data, "val"):
             print(
                 f"warning: {data.path}: {shared} of its {len(data)} episodes are the model's "
@@ -250,8 +258,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name, factor in args.scale_factors.items():
         if not (np.isfinite(factor) and factor != 0):
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
-    if args.report and not args.csv:
-        output_folder(args.report, "--report")
+    if not args.csv:
+        report = args.report or str(Path(args.model).parent / "report")
+        output_folder(report, "--report" if args.report else "--report (default beside --model)")
+        if not args.data:
+            output_folder(args.cache_dir, "--cache-dir")
     return args
 
 

@@ -30,7 +30,7 @@ from features.vector import SCHEMA
 from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.params import ParameterError
 from generator.scenario import ScenarioRanges
-from models.baseline import ThresholdBaseline
+from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
 from models.metrics import scores, table
@@ -104,6 +104,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     if not args.name or Path(args.name).name != args.name or args.name in (".", ".."):
         raise UsageError(f"--name must be a plain folder name, got {args.name!r}")
     output_folder(str(Path(args.out_dir) / args.name), "--out-dir/--name")
+    if not (args.train and args.val):
+        output_folder(args.cache_dir, "--cache-dir")
     if args.device not in ("cpu", "cuda"):
         raise UsageError(f"--device must be cpu or cuda, got {args.device!r}")
     if args.device == "cuda":
@@ -135,6 +137,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     for data in (train, val):
         data.require_schema(SCHEMA)
+    healthy = int(np.sum(train.arrays["label"] == 0))
+    if healthy < MIN_HEALTHY_TRAIN:
+        raise UsageError(
+            f"{train.path}: {healthy} healthy drives; the baseline's references need at "
+            f"least {MIN_HEALTHY_TRAIN}"
+        )
     seeds = [d.arrays.get("episode_seed", np.empty(0, np.uint64)) for d in (train, val)]
     shared = np.intersect1d(*seeds).size
     if shared:

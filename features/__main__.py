@@ -109,6 +109,8 @@ def _ssi(args) -> int:
     if args.plot_dir:
         output_folder(args.plot_dir, "--plot-dir")
     recording = read_recording(args.recording, fs_hz=args.fs)
+    for warning in recording.warnings:
+        print(f"warning: {recording.source}: {warning}", file=sys.stderr)
     try:
         analysis = analyse(recording.acc, recording.fs_hz, method=args.method)
     except IdentificationError as exc:

@@ -103,6 +103,12 @@ def rigid_band_index(bands: Sequence[Band], n_channels: int) -> int | None:
     return next((k for k, band in enumerate(bands) if band.space == "wheel"), None)
 
 
+MIN_RMS = 1e-100
+"""Smallest channel RMS :func:`identify` accepts (in the record's unit): the
+correlations are its square, and LAPACK fails on values near the smallest normal
+double (1e-308)."""
+
+
 def _validated(acc: np.ndarray, fs_hz: float, method: str) -> np.ndarray:
     if method not in METHODS:
         raise IdentificationError(f"unknown SSI method {method!r}: use one of {METHODS}")
@@ -119,6 +125,13 @@ def _validated(acc: np.ndarray, fs_hz: float, method: str) -> np.ndarray:
         raise IdentificationError(
             f"{int(bad.sum())} NaN/inf samples (first at sample {first}, "
             f"t = {first / fs_hz:.3f} s): interpolate or cut them before identification"
+        )
+    rms = np.std(acc, axis=0)
+    dead = np.flatnonzero(~(rms > MIN_RMS))
+    if dead.size:
+        raise IdentificationError(
+            f"channel {int(dead[0])} carries no signal (RMS {rms[dead[0]]:.3g} about its "
+            f"mean, at most {MIN_RMS:g}): a constant or dead sensor cannot be identified"
         )
     return acc
 

@@ -227,7 +227,13 @@ def _dask_results(
         ) from None
     shards = _shards(config.episodes)
     if scheduler:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (ValueError, OSError, TimeoutError) as exc:
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ParameterError(
+                f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({message})"
+            ) from None
     else:
         client = Client(LocalCluster(n_workers=max(1, workers), threads_per_worker=1))
     with client:

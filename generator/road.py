@@ -161,6 +161,13 @@ def track_weights(
     f = np.fft.rfftfreq(n_samples, 1.0 / fs_hz)
     amp = np.sqrt(2.0 * spec.displacement_psd(f / v) * (fs_hz / n_samples) / v)
     amp[f >= fs_hz / 2] = 0.0
+    if not np.any(amp > 0):
+        lo, hi = (n * v for n in spec.band_cycles_per_m)
+        raise ParameterError(
+            f"at {spec.speed_kmh:g} km/h the road's band ({lo:.3g}-{hi:.3g} Hz) holds no "
+            f"harmonic of a {n_samples / fs_hz:g} s drive below the Nyquist frequency "
+            f"({fs_hz / 2:g} Hz): the car would not move"
+        )
     amp *= n_samples / 2.0  # irfft normalisation: a cosine of amplitude A has bin A n / 2
     gam = spec.coherence(f / v, track_m)
     delay = np.exp(-2j * np.pi * f * wheelbase_m / v)

@@ -31,6 +31,8 @@ from models.classifier import split_targets
 
 WHEEL_F = tuple(f"wheel_{c}.f_hz" for c in CORNERS)
 _THRESHOLDS = np.round(np.arange(0.5, 8.01, 0.1), 2)
+MIN_HEALTHY_TRAIN = 5
+"""Fewest healthy training drives the references (median and MAD) are taken from."""
 
 
 class ThresholdBaseline:
@@ -72,8 +74,10 @@ class ThresholdBaseline:
         label, deflation = split_targets(y)
         self.schema_ = schema
         healthy = np.asarray(X, dtype=np.float64)[label == 0]
-        if len(healthy) < 5:
-            raise ValueError("the baseline needs at least 5 healthy training drives")
+        if len(healthy) < MIN_HEALTHY_TRAIN:
+            raise ValueError(
+                f"the baseline needs at least {MIN_HEALTHY_TRAIN} healthy training drives"
+            )
         self.reference_, self.scatter_ = {}, {}
         for name in WHEEL_F:
             col = healthy[:, schema.index(name)]

@@ -1,6 +1,7 @@
 """Dataset generation: reproducible whatever the workers, atomic, loadable, disjoint splits."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,14 +72,25 @@ def test_save_load_round_trip_and_torch_dataset(small, tmp_path):
     assert raw[0][0].shape == (8000, 4)
 
 
-def test_interrupted_generation_leaves_no_file(tmp_path, monkeypatch):
-    def boom(*args, **kwargs):
+def test_an_interrupted_save_leaves_the_old_file_and_no_partial_one(tmp_path, monkeypatch):
+    def half_then_interrupt(file, *args, **kwargs):
+        partial = b"PK\x03\x04 half a zip"
+        if hasattr(file, "write"):
+            file.write(partial)
+        else:
+            Path(file).write_bytes(partial)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(np, "savez", boom)
+    monkeypatch.setattr(np, "savez", half_then_interrupt)
+    target = tmp_path / "d.npz"
     with pytest.raises(KeyboardInterrupt):
-        save({"label": np.zeros(3)}, tmp_path / "d.npz")
-    assert list(tmp_path.iterdir()) == []
+        save({"label": np.zeros(3)}, target)
+    assert list(tmp_path.iterdir()) == []  # no partial file, no temporary one
+    target.write_bytes(b"the previous dataset")
+    with pytest.raises(KeyboardInterrupt):
+        save({"label": np.zeros(3)}, target)
+    assert list(tmp_path.iterdir()) == [target]
+    assert target.read_bytes() == b"the previous dataset"
 
 
 def test_splits_with_different_master_seeds_share_no_episode():

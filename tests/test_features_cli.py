@@ -4,7 +4,8 @@ import json
 
 from conftest import assert_one_line_error
 
-from features.recording import Recording, write_recording
+from features.analysis import analyse
+from features.recording import Recording, read_recording, write_recording
 from generator import presets, simulate_drive
 
 
@@ -29,8 +30,12 @@ def test_json_output_and_plots(cli, tmp_path):
     for mode in out["modes"]:
         assert set(mode["shape"]) == {"fl", "fr", "rl", "rr"}
         assert 0 < mode["zeta"] < 0.6
-    total = sum(m["energy_pct"] for m in {m["f_hz"]: m for m in out["modes"]}.values())
-    assert abs(total + out["energy_residual_pct"] - 100.0) < 1e-6
+    # The JSON carries the analysis of the file itself: the same shares in-process.
+    recording = read_recording(path)
+    direct = {m.label: m.energy_pct for m in analyse(recording.acc, 200.0).modes if m.label}
+    for mode in out["modes"]:
+        if mode["label"]:
+            assert mode["energy_pct"] == direct[mode["label"]], mode["label"]
     for name in ("stabilization.png", "mode_shapes.png"):
         assert (plots / name).stat().st_size > 20_000
 

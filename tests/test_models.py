@@ -256,6 +256,16 @@ def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
     assert json.loads(result.stdout)["splits"]["test"]["model"]["n"] == 60
 
 
+def test_evaluate_warns_when_the_data_has_other_windows(tiny_run, cli, tmp_path):
+    folder, _ = tiny_run
+    short = generate(DatasetConfig(episodes=10, seed=77, duration_s=30.0), workers=1)
+    save(short, tmp_path / "short.npz")
+    model = str(folder / "runs/tiny/model.pt")
+    result = cli("evaluate.py", "--model", model, "--data", str(tmp_path / "short.npz"))
+    assert result.returncode == 0, result.stderr
+    assert "windows of 30 s at 200 Hz, the model was trained on 40 s" in result.stderr
+
+
 def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
     folder, _ = tiny_run
     model = str(folder / "runs/tiny/model.pt")
@@ -283,3 +293,23 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
     out_file = str(tmp_path / "afile")
     assert_one_line_error(cli("train.py", "--out-dir", out_file, timeout=60), "--out-dir")
     assert_one_line_error(cli("train.py", "--seed", "-1", timeout=60), "--seed")
+    # Output folders are checked before any work: the default report/ beside the
+    # model, and the dataset cache.
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    (blocked / "model.pt").write_bytes((folder / "runs/tiny/model.pt").read_bytes())
+    (blocked / "report").write_text("a file")
+    blocked_cli = cli("evaluate.py", "--model", str(blocked / "model.pt"), timeout=60)
+    assert_one_line_error(blocked_cli, "report: exists and is not a folder")
+    assert_one_line_error(cli("train.py", "--cache-dir", out_file, timeout=60), "--cache-dir")
+    few_healthy = generate(
+        DatasetConfig(
+            episodes=12, seed=5, duration_s=40.0, ranges=ScenarioRanges(healthy_share=0.0)
+        ),
+        workers=1,
+    )
+    save(few_healthy, tmp_path / "faulty.npz")
+    only_faults = cli(
+        "train.py", "--train", str(tmp_path / "faulty.npz"), "--val", str(folder / "val.npz")
+    )
+    assert_one_line_error(only_faults, "faulty.npz: 0 healthy drives")

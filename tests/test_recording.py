@@ -1,6 +1,7 @@
 """Reading and writing the recording format."""
 
 import gzip
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,6 +88,20 @@ def test_reader_refuses_missing_channel_and_bad_time(tmp_path):
         read_recording(tmp_path / "b.csv")
     with pytest.raises(RecordingError, match="no such file"):
         read_recording(tmp_path / "missing.csv")
+
+
+def test_an_interrupted_write_leaves_no_partial_recording(tmp_path, monkeypatch):
+    real_write = Path.write_text
+
+    def half_then_interrupt(self, data, *args, **kwargs):
+        real_write(self, data[: len(data) // 2], *args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", half_then_interrupt)
+    target = tmp_path / "r.csv"
+    with pytest.raises(KeyboardInterrupt):
+        write_recording(_recording(), target)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_writer_is_atomic_and_leaves_no_temporary_files(tmp_path):

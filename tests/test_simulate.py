@@ -15,6 +15,7 @@ from generator import (
     simulate_drives,
 )
 from generator.model import state_space
+from generator.params import ParameterError
 from generator.simulate import transfer_function
 
 FS = 200.0
@@ -207,3 +208,10 @@ def test_rear_wheels_follow_front_track_delayed_by_wheelbase_over_speed():
     np.testing.assert_allclose(z[56:, 2], z[:-56, 0], atol=1e-12)
     np.testing.assert_allclose(z[56:, 3], z[:-56, 1], atol=1e-12)
     assert not np.allclose(z[:, 0], z[:, 1])
+
+
+@pytest.mark.parametrize("speed_kmh", [1e-3, 1e6])
+def test_a_road_with_no_content_in_the_sampled_band_is_refused(speed_kmh):
+    # 0.01-10 cycles/m at 0.001 km/h lies below 1 / (10 s); at 1e6 km/h above 100 Hz.
+    with pytest.raises(ParameterError, match="holds no harmonic"):
+        simulate_drive(presets.paper(), speed_kmh=speed_kmh, duration_s=10)

@@ -242,15 +242,21 @@ def _record_with_nan() -> np.ndarray:
     return acc
 
 
+def _noise(n: int) -> np.ndarray:
+    return np.random.default_rng(1).standard_normal((n, 4))
+
+
 @pytest.mark.parametrize(
     ("acc", "fs_hz", "method", "bands", "match"),
     [
         (_record_with_nan(), 200.0, "cov", (BODY, WHEEL), "NaN"),
-        (np.ones((400, 4)), 200.0, "cov", (BODY, WHEEL), "needs at least"),
-        (np.ones((24000, 4)), 40.0, "cov", (WHEEL,), "Nyquist"),
-        (np.ones((24000, 4)), 200.0, "svd", (BODY,), "unknown SSI method"),
+        (_noise(400), 200.0, "cov", (BODY, WHEEL), "needs at least"),
+        (_noise(24000), 40.0, "cov", (WHEEL,), "Nyquist"),
+        (_noise(24000), 200.0, "svd", (BODY,), "unknown SSI method"),
         (np.ones(24000), 200.0, "cov", (BODY,), "shape"),
-        (np.ones((24000, 4)), -1.0, "cov", (BODY,), "fs_hz"),
+        (_noise(24000), -1.0, "cov", (BODY,), "fs_hz"),
+        (np.ones((24000, 4)), 200.0, "cov", (BODY,), "channel 0 carries no signal"),
+        (_noise(24000) * 1e-160, 200.0, "cov", (BODY, WHEEL), "carries no signal"),
     ],
 )
 def test_bad_input_raises_identification_error(acc, fs_hz, method, bands, match) -> None:
