@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import assert_one_line_error
+from conftest import assert_one_line_error, run_cli
 
 from features.vector import SCHEMA
 from generator import dataset as ds
@@ -166,3 +166,12 @@ def test_dask_backend_matches_local_when_installed():
 
 def test_shards_cover_all_episodes():
     assert ds._shards(60) == [(0, 25), (25, 50), (50, 60)]
+
+
+def test_an_unreachable_dask_scheduler_is_one_line(tmp_path):
+    pytest.importorskip("dask.distributed")
+    out = str(tmp_path / "d.npz")
+    args = ("--episodes", "2", "--seed", "1", "--out", out, "--backend", "dask")
+    result = run_cli("-m", "generator", "dataset", *args, "--scheduler", "notanaddress")
+    assert_one_line_error(result, "--scheduler notanaddress: cannot reach a Dask scheduler")
+    assert not (tmp_path / "d.npz").exists()
