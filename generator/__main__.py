@@ -118,7 +118,10 @@ def _dataset(args) -> int:
     output_file(args.out, "--out")
     if args.scheduler and args.backend != "dask":
         raise UsageError("--scheduler needs --backend dask")
-    with tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr) as bar:
+    # The bar shows after a second: errors found at once (an unreachable scheduler, a
+    # missing extra) stay one line, and instant jobs draw no bar.
+    bar = tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr, delay=1.0)
+    with bar:
         arrays = generate(
             config,
             workers=args.workers,
