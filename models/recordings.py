@@ -4,10 +4,10 @@ A recording is read and checked (:func:`features.recording.read_recording`),
 resampled to the rate the model was trained at, and cut into windows of the
 training length that cover it (:func:`windows`; a record shorter than one window
 but at least :data:`features.recording.MIN_DURATION_S` long is analysed whole).
-Each window is identified by SSI and diagnosed by the predictor's own rule (``predict``: the
-classifier's alarm threshold); the verdict is the windows' majority
-(:func:`majority`), the deflation the median over the windows that agree with
-it, and the spread across windows is reported. Features far outside the training
+Each window is identified by SSI and diagnosed by the predictor's own rule
+(``predict``: the classifier's alarm threshold); the verdict is the windows'
+majority (:func:`majority`), the deflation the median over the windows that
+agree with it, and the spread across windows is reported. Features far outside the training
 distribution raise an out-of-distribution warning instead of a confident answer,
 and so does a sensor whose gain, checked against the rigid-body constraint of the
 body (:mod:`features.gains`), is off by more than :data:`GAIN_WARNING`.
