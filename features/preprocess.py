@@ -231,7 +231,7 @@ class Criteria:
     min_support: float = 0.3
 
 
-SPACES = ("corner", "wheel", "antisymmetric")
+SPACES = ("corner", "wheel", "symmetric", "antisymmetric")
 """Output spaces a band can be identified in (:attr:`Band.space`)."""
 RIGID_BODY_PATTERN_NAMES = ("heave", "pitch", "roll")
 """The rigid-body patterns a body mode can follow (``"warp"`` is no rigid-body motion)."""
@@ -241,6 +241,10 @@ left-right half-differences ``(a_fl - a_fr) / 2`` and ``(a_rl - a_rr) / 2``. For
 car symmetric left to right these see the roll and none of the heave and pitch,
 whatever the road; the corner correlations would also hold the sampling noise
 of the cross-correlations between the two groups of modes."""
+SYMMETRIC = np.abs(ANTISYMMETRIC)
+"""``P`` (4 x 2): the corner accelerations of the front and rear left-right
+half-sums ``(a_fl + a_fr) / 2`` and ``(a_rl + a_rr) / 2``: the heave and pitch,
+none of the roll (the counterpart of :data:`ANTISYMMETRIC`)."""
 
 
 def output_maps(space: str, geometry: BodyGeometry) -> tuple[np.ndarray, np.ndarray] | None:
@@ -250,6 +254,8 @@ def output_maps(space: str, geometry: BodyGeometry) -> tuple[np.ndarray, np.ndar
     """
     if space == "wheel":
         return geometry.to_wheel_space(), geometry.from_wheel_space()
+    if space == "symmetric":
+        return np.linalg.pinv(SYMMETRIC), SYMMETRIC
     if space == "antisymmetric":
         return np.linalg.pinv(ANTISYMMETRIC), ANTISYMMETRIC
     return None
@@ -298,11 +304,12 @@ class Band:
         poles on frequency and MAC, or (four corner channels only) the physical
         poles by the rigid-body pattern - heave, pitch or roll - or by the wheel
         that dominates each pole's shape (see :func:`features.stabilization.stabilize`).
-    space : {"corner", "wheel", "antisymmetric"}
+    space : {"corner", "wheel", "symmetric", "antisymmetric"}
         Outputs SSI sees (four corner channels only; other channel counts are
         identified as they are): the corners themselves; wheel space
         (:meth:`BodyGeometry.to_wheel_space`), the three normalised generalised
-        suspension forces; or the left-right differences of each axle
+        suspension forces; the left-right sums of each axle (:data:`SYMMETRIC`),
+        which hold the heave and pitch but none of the roll; or their differences
         (:data:`ANTISYMMETRIC`), which hold the roll but none of the heave and
         pitch. The models are mapped back to the corners (:func:`output_maps`).
     patterns : tuple of str
@@ -361,29 +368,48 @@ BODY = Band(
     highpass_hz=None,
     block_rows_s=0.8,
     lag_offset_s=0.0,
-    orders=tuple(range(4, 29, 2)),
+    orders=tuple(range(2, 15, 2)),
     n_modes=2,
-    criteria=Criteria(cluster_distance=0.05),
+    criteria=Criteria(cluster_distance=0.05, min_support=0.2),
     grouping="rigid_body",
     patterns=("heave", "pitch"),
+    space="symmetric",
 )
-"""Bounce and pitch of a passenger car, 0.5-3 Hz, in the corner channels (the roll
-comes from :data:`ROLL`, the same signal seen through its left-right differences).
+"""Bounce and pitch of a passenger car, 0.5-3 Hz, from the left-right sums of each
+axle (:data:`SYMMETRIC`; the roll comes from :data:`ROLL`, the same signal seen
+through the differences).
 
 Decimated to 10 Hz (FIR pass band to 3.5 Hz, stop band from 5 Hz, so the
 wheel hop near 11 Hz cannot alias into the band). Block rows 0.8 s (8 rows):
 the lags reach 1.6 s, about 1.7 periods of bounce, by which time the
 correlations of the zeta 0.2-0.3 body modes have sunk to the estimation noise
 of a 120 s record (about 3 % of ``R_0`` per lag); longer block rows only add
-noise (2 s broke every open tool tried). No lags are skipped: skipping the
-first (0.1 s) took the bounce frequency error of 100 held-out 120 s drives from
-2.8 to 2.3 % and pitch from 5.5 to 4.5 %, but the ``G`` it then needs from a
-least-squares fit made the bounce energy share noisier (it rose with a 40 %
-front-left deflation in 80 % of 30 paired drives instead of 97 %), and that
-share is the paper's fault signal. Orders 4-28: three modes need 6 states, the
-rest models the wheelbase delay and the wheel-hop skirt; the Toeplitz matrix
-(32 x 32) allows up to 28. The selection window ends at 3 Hz, below the FIR
-edge. Poles are grouped by their heave or pitch pattern.
+noise (2 s broke every open tool tried; 1.0 s and 0.6 s were worse here too).
+
+Why the sums: in the corner channels the bounce (1.09 Hz) and pitch (1.31 Hz)
+overlap the roll (1.63 Hz), and their shapes took up some of it (even on 1,200 s
+drives the corner-space bounce shape was left-right lopsided by 10-20 %). The
+sums hold no roll for a car symmetric left to right, whatever the road, so the
+two modes are identified from the two signals that carry them. On 100 drives of
+120 s (``benchmarks/ssi_accuracy.py``) this took the median bounce frequency
+error from 2.8 to 2.6 %, the pitch's from 4.9 to 3.8 %, the pitch damping error
+from 15 to 13 % and the MAC of bounce and pitch from 0.940 / 0.954 to
+0.946 / 0.969; at 60 s the pitch's errors fell from 5.5 to 4.1 % and 33 to 25 %.
+The price: the identified bounce and pitch shapes are left-right symmetric by
+construction, so a deflated tyre's shape asymmetry in these modes (the
+front-left share of the bounce shape rises 1.4 % per 10 % deflation, against a
+scatter of about 0.09 in SSI's estimate of it) is not seen; the wheel band
+carries it.
+
+No lags are skipped: skipping the first (0.1 s) lowered the bounce frequency
+error further but raised the pitch's, and the ``G`` it then needs from a
+least-squares fit makes the energy shares, the paper's fault signal, noisier.
+Orders 2-14: two modes need 4 states, the rest models the wheelbase delay and
+the wheel-hop skirt; the Toeplitz matrix (16 x 16) allows up to 14. The
+selection window ends at 3 Hz, below the FIR edge. Poles are grouped by their
+heave or pitch pattern; a mode needs poles from 2 of the 7 orders
+(``min_support=0.2``): at 0.3 (3 orders) the bounce of 30 s drives merged into
+the pitch more often and was found in 88 % of them instead of 96 %.
 """
 
 WHEEL = Band(
@@ -425,12 +451,12 @@ ROLL = replace(
     lag_offset_s=0.2,
     orders=tuple(range(2, 15, 2)),
     n_modes=1,
+    criteria=Criteria(cluster_distance=0.05),
     space="antisymmetric",
     patterns=("roll",),
 )
 """The roll mode, from the body band's signal seen through its left-right
-differences (:data:`ANTISYMMETRIC`), orders 2-14 (two channels and 8 block rows
-allow 14).
+differences (:data:`ANTISYMMETRIC`), orders 2-14 like :data:`BODY`.
 
 In the corner channels the roll (1.6 Hz, zeta 0.31 on the paper's car) lies in
 the skirts of the stronger bounce and pitch; at 40 km/h the left and right

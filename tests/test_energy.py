@@ -55,13 +55,15 @@ def test_front_left_deflation_raises_the_bounce_energy_share():
 def test_bounce_energy_share_matches_the_exact_model():
     # The model's bounce share on this road comes from its modal split of the
     # transfer function and the road cross-spectrum (features.study.model_modes):
-    # 9.3 %. SSI's single-drive scatter is about 1.5 points (docs/
-    # paper-reproduction.md), so the mean of 8 drives of 120 s has a standard error
-    # of about 0.55 points; tolerance 1.5 points (about 16 % of the share).
+    # 9.3 %. SSI's single-drive scatter is about 1.7 points, so the mean of 16
+    # drives of 120 s has a standard error of about 0.45 points, on top of a bias
+    # of +0.5 to +0.9 points (seeds 200-239 and 100-123: the bounce, identified
+    # from the left-right sums, keeps some of the pitch's share); tolerance 1.5
+    # points (about 16 % of the share).
     car, road = presets.paper(), RoadSpec(road_class="B", speed_kmh=40.0)
     exact = model_modes(car, road, fs_hz=200.0, duration_s=120.0, noise=0.01)["bounce"]
     shares = []
-    for seed in range(8):
+    for seed in range(16):
         acc = simulate_drive(car, duration_s=120, noise=0.01, seed=100 + seed).acc
         shares.append(analyse(acc, 200.0).by_label()["bounce"].energy_pct)
     assert abs(np.mean(shares) - exact.energy_pct) < 1.5, (np.mean(shares), exact.energy_pct)

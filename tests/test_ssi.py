@@ -19,9 +19,19 @@ import pytest
 from scipy.linalg import expm, solve_discrete_lyapunov
 from scipy.signal import lfilter
 
+from features.analysis import real_shape
 from features.errors import FeaturesError, IdentificationError
 from features.identify import identify
-from features.preprocess import BODY, ROLL, WHEEL, Band, Criteria, band_signal
+from features.preprocess import (
+    BODY,
+    ROLL,
+    WHEEL,
+    Band,
+    BodyGeometry,
+    Criteria,
+    band_signal,
+    output_maps,
+)
 from features.ssi import ssi_cov, ssi_cov_from_correlations, ssi_data
 from features.stabilization import mac, plot_stabilization, rigid_body_shares, span_mac
 from generator import modes_by_label, presets, simulate_drive
@@ -326,6 +336,63 @@ def test_band_signal_keeps_the_amplitude_at_any_input_rate(band: Band, fs_hz: fl
     y = band_signal(np.sin(2 * np.pi * f_sine * t)[:, None], fs_hz, band)
     middle = y[y.shape[0] // 4 : 3 * y.shape[0] // 4, 0]
     assert np.sqrt(2) * middle.std() == pytest.approx(1.0, rel=0.01)
+
+
+def test_left_right_sums_hold_no_roll_and_differences_no_heave_or_pitch() -> None:
+    geometry = BodyGeometry()
+    heave, pitch, roll = (
+        np.array(p, dtype=float) for p in ([1, 1, 1, 1], [1, 1, -1, -1], [1, -1, 1, -1])
+    )
+    sums, differences = (
+        output_maps("symmetric", geometry)[0],
+        output_maps("antisymmetric", geometry)[0],
+    )
+    np.testing.assert_allclose(sums @ roll, 0.0, atol=1e-15)
+    np.testing.assert_allclose(differences @ heave, 0.0, atol=1e-15)
+    np.testing.assert_allclose(differences @ pitch, 0.0, atol=1e-15)
+    for space in ("symmetric", "antisymmetric"):
+        w, p = output_maps(space, geometry)
+        np.testing.assert_allclose(w @ p, np.eye(2), atol=1e-15)
+
+
+@functools.cache
+def _body_modes_of_20_drives() -> dict[str, np.ndarray]:
+    """(frequency error, damping error, MAC) of bounce and pitch from BODY on seeds 0-19."""
+    truth = modes_by_label(presets.paper())
+    found: dict[str, list[tuple[float, float, float]]] = {"bounce": [], "pitch": []}
+    for seed in range(20):
+        acc = simulate_drive(presets.paper(), duration_s=120, noise=0.01, seed=seed).acc
+        for mode in identify(acc, 200.0, bands=(BODY,)).modes:
+            np.testing.assert_allclose(mode.shape[0], mode.shape[1], rtol=1e-9)  # left = right
+            label = ("bounce", "pitch")[int(np.argmax(rigid_body_shares(mode.shape)[0, :2]))]
+            ref = truth[label]
+            found[label].append(
+                (
+                    mode.f_hz / ref.f_hz - 1,
+                    mode.zeta / ref.zeta - 1,
+                    mac(real_shape(mode.shape), np.array(list(ref.shape.values()))),
+                )
+            )
+    return {label: np.array(rows) for label, rows in found.items()}
+
+
+@pytest.mark.parametrize("label", ["bounce", "pitch"])
+def test_bounce_and_pitch_meet_the_detection_damping_and_shape_targets(label: str) -> None:
+    # Issue #3 on 20 drives of 120 s (paper car, class B, 40 km/h, 1 % noise):
+    # found in at least 95 %, median damping error within 20 %, median MAC at
+    # least 0.95. Measured: found 20/20 each, damping 8.8 / 12.1 %, MAC 0.960 / 0.968.
+    rows = _body_modes_of_20_drives()[label]
+    assert len(rows) >= 19
+    assert np.median(np.abs(rows[:, 1])) < 0.20
+    assert np.median(rows[:, 2]) >= 0.95
+
+
+@pytest.mark.xfail(strict=True, reason="issue #3: body frequencies 3.0 % off (median), not 2 %")
+@pytest.mark.parametrize("label", ["bounce", "pitch"])
+def test_bounce_and_pitch_meet_the_frequency_target(label: str) -> None:
+    # Measured on these drives: 3.0 % (bounce) and 3.1 % (pitch); on 100 drives
+    # 2.6 % and 3.8 % (benchmarks/ssi_accuracy.py). Strict: passing would be news.
+    assert np.median(np.abs(_body_modes_of_20_drives()[label][:, 0])) < 0.02
 
 
 def test_roll_is_found_in_the_left_right_differences() -> None:
