@@ -8,7 +8,7 @@ alone (the body band with its left-right differences, where the roll is found).
 
 If ``pyoma2`` (PyPI ``pyoma-2``) is importable, its SSI-cov plus its automatic
 hierarchical clustering run on the same record, band by band with our settings
-(body: decimated to 10 Hz, 8 block rows = 0.8 s, orders 4-28; wheel: Butterworth
+(body: the four corners decimated to 10 Hz, 8 block rows = 0.8 s, orders 2-14; wheel: Butterworth
 band-pass 4-40 Hz at 200 Hz, 24 block rows = 0.12 s, orders 8-60 in steps of 4;
 damping cap raised to 0.5, frequency window of the band), and each tool's time
 and errors per band are printed with the ratio, like for like. pyOMA2 is not a
