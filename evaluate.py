@@ -40,7 +40,14 @@ from features.cli_support import (
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
-from generator.dataset import Dataset, DatasetConfig, cached, episode_seeds, load
+from generator.dataset import (
+    Dataset,
+    DatasetConfig,
+    cached,
+    code_fingerprint,
+    episode_seeds,
+    load,
+)
 from generator.params import ParameterError
 from generator.scenario import ranges_from_dict
 from models.baseline import ThresholdBaseline
@@ -162,6 +169,12 @@ def shared_episodes(config: dict[str, Any], data: Dataset, split: str) -> int:
     return np.intersect1d(seeds, episode_seeds(meta["seed"], 0, meta["episodes"])).size
 
 
+def other_code(trained: str | None, used: str | None) -> bool:
+    """True if both code fingerprints are known and differ: the features of the model's
+    training data and the ones it is given were made by different code."""
+    return None not in (trained, used) and trained != used
+
+
 def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdBaseline) -> int:
     splits = {"test": load(args.data)} if args.data else default_splits(args, model.config_)
     report: dict[str, Any] = {"model_path": str(args.model), "splits": {}}
@@ -178,6 +191,12 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
             print(
                 f"warning: {data.path}: windows of {window[0]:g} s at {window[1]:g} Hz, the model "
                 f"was trained on {trained[0]:g} s at {trained[1]:g} Hz: scores not comparable",
+                file=sys.stderr,
+            )
+        if other_code(model.config_.get("code_fingerprint"), data.meta.get("code_fingerprint")):
+            print(
+                f"warning: {data.path}: made by other generator/features code than the model's "
+                "training data: retrain, or score data of the training code, for comparable scores",
                 file=sys.stderr,
             )
         if shared := shared_episodes(model.config_, data, "val"):
@@ -273,6 +292,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.csv:
         from models.recordings import diagnose_files
 
+        if other_code(model.config_.get("code_fingerprint"), code_fingerprint()):
+            print(
+                f"warning: {args.model}: trained on features of other generator/features code "
+                "than this version's: retrain for verdicts you can rely on",
+                file=sys.stderr,
+            )
         predictor = ThresholdBaseline.load(baseline_path) if args.baseline else model
         return diagnose_files(args, predictor, model)
     return evaluate_datasets(args, model, ThresholdBaseline.load(baseline_path))

@@ -181,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
         "val": val.path,
         "train_meta": train.meta["config"],
         "val_meta": val.meta["config"],
+        "code_fingerprint": train.meta.get("code_fingerprint"),
         "epochs_run": len(model.history_),
         "best_epoch": model.best_epoch_,
         **{k: v for k, v in vars(args).items() if k not in ("train", "val")},

@@ -24,7 +24,8 @@ episode_seed          (N,) uint64           seed of the episode's reset
                                             gain, spring_factor, damper_factor,
                                             unsprung_factor, tyre_deflation_pct,
                                             car_id (-1: the base car)
-meta                  () str                JSON: generator version, full config,
+meta                  () str                JSON: generator version, code fingerprint
+                                            (:func:`code_fingerprint`), full config,
                                             master seed, feature schema, classes
 ====================  ====================  ===========================================
 """
@@ -289,6 +290,7 @@ def _meta(config: DatasetConfig) -> dict[str, Any]:
 
     return {
         "generator_version": __version__,
+        "code_fingerprint": code_fingerprint(),
         "config": config.to_dict(),
         "seed": config.seed,
         "feature_schema": SCHEMA.to_dict(),

@@ -1,6 +1,8 @@
 """Classifier, baseline, checkpoints, train.py and evaluate.py."""
 
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from features.vector import SCHEMA, FeatureSchema
 from generator.dataset import DatasetConfig, generate, save
 from generator.scenario import ScenarioRanges
 from models.baseline import ThresholdBaseline
-from models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
 from models.classifier import TyreFaultClassifier
 from models.metrics import alarm_threshold, scores
 
@@ -235,6 +237,7 @@ def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
     )
     assert result.returncode == 0, result.stderr
     assert "val.npz: 60 of its 60 episodes are the model's validation drives" in result.stderr
+    assert "other generator/features code" not in result.stderr
     metrics = json.loads((report / "metrics.json").read_text())
     split = metrics["splits"]["test"]
     for key in (
@@ -264,6 +267,30 @@ def test_evaluate_warns_when_the_data_has_other_windows(tiny_run, cli, tmp_path)
     result = cli("evaluate.py", "--model", model, "--data", str(tmp_path / "short.npz"))
     assert result.returncode == 0, result.stderr
     assert "windows of 30 s at 200 Hz, the model was trained on 40 s" in result.stderr
+
+
+def test_evaluate_warns_when_data_or_model_come_from_other_code(tiny_run, cli, tmp_path):
+    # A cached dataset or a checkpoint outlives the code that made its features:
+    # scores and verdicts across code versions are not comparable, so say so.
+    folder, _ = tiny_run
+    model = folder / "runs/tiny/model.pt"
+    data = generate(DatasetConfig(episodes=10, seed=78, duration_s=40.0), workers=1)
+    meta = json.loads(str(data["meta"]))
+    assert meta["code_fingerprint"] == load_checkpoint(model).config_["code_fingerprint"]
+    data["meta"] = np.array(json.dumps({**meta, "code_fingerprint": "0" * 64}))
+    save(data, tmp_path / "old.npz")
+    result = cli("evaluate.py", "--model", str(model), "--data", str(tmp_path / "old.npz"))
+    assert result.returncode == 0, result.stderr
+    assert "old.npz: made by other generator/features code" in result.stderr
+
+    payload = read_checkpoint(model)
+    payload["config"]["code_fingerprint"] = "0" * 64
+    torch.save(payload, tmp_path / "old.pt")
+    shutil.copy(model.parent / "baseline.json", tmp_path / "baseline.json")
+    drive = Path(__file__).parents[1] / "examples/drive_fl30.csv"
+    result = cli("evaluate.py", "--model", str(tmp_path / "old.pt"), "--csv", str(drive))
+    assert result.returncode == 0, result.stderr
+    assert "old.pt: trained on features of other generator/features code" in result.stderr
 
 
 def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
