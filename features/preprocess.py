@@ -402,8 +402,10 @@ scatter of about 0.09 in SSI's estimate of it) is not seen; the wheel band
 carries it.
 
 No lags are skipped: skipping the first (0.1 s) lowered the bounce frequency
-error further but raised the pitch's, and the ``G`` it then needs from a
-least-squares fit makes the energy shares, the paper's fault signal, noisier.
+error further but raised the pitch's, and in the corner channels the ``G`` it
+then needs from a least-squares fit made the bounce energy share, the paper's
+fault signal, noisier (it rose with a 40 % front-left deflation in 80 % of 30
+paired drives instead of 97 %).
 Orders 2-14: two modes need 4 states, the rest models the wheelbase delay and
 the wheel-hop skirt; the Toeplitz matrix (16 x 16) allows up to 14. The
 selection window ends at 3 Hz, below the FIR edge. Poles are grouped by their
