@@ -8,10 +8,11 @@ alone (the body band with its left-right differences, where the roll is found).
 
 If ``pyoma2`` (PyPI ``pyoma-2``) is importable, its SSI-cov plus its automatic
 hierarchical clustering run on the same record, band by band with our settings
-(body: the four corners decimated to 10 Hz, 8 block rows = 0.8 s, orders 2-14; wheel: Butterworth
-band-pass 4-40 Hz at 200 Hz, 24 block rows = 0.12 s, orders 8-60 in steps of 4;
-damping cap raised to 0.5, frequency window of the band), and each tool's time
-and errors per band are printed with the ratio, like for like. pyOMA2 is not a
+(body: the four corners decimated to 10 Hz, 8 block rows = 0.8 s, orders 4-28,
+:data:`PYOMA2_ORDERS`; wheel: Butterworth band-pass 4-40 Hz at 200 Hz, 24 block
+rows = 0.12 s, orders 8-60 in steps of 4; damping cap raised to 0.5, frequency
+window of the band), and each tool's time and errors per band are printed with
+the ratio, like for like. pyOMA2 is not a
 project dependency; to run the comparison, install it into a separate environment::
 
     python -m venv /tmp/bench-venv && /tmp/bench-venv/bin/pip install pyoma-2
@@ -24,6 +25,7 @@ import argparse
 import importlib.util
 import logging
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 from _common import median_seconds
@@ -35,6 +37,10 @@ from generator import modal_analysis, presets, simulate_drive
 OUR_BANDS = {"body": (BODY, ROLL), "wheel": (WHEEL,)}
 """What we identify for each band pyOMA2 gets: the body band's signal also through its
 left-right differences (the roll)."""
+PYOMA2_ORDERS = {"body": tuple(range(4, 29, 2))}
+"""pyOMA2 sees the four corners of the body band, where 8 block rows allow orders up
+to 28 (ours sees the two left-right sums, orders 2-14); with 2-14 its hierarchical
+clustering fails (no distance minimum among so few poles)."""
 BAND_LABELS = {
     "body": ("bounce", "pitch", "roll"),
     "wheel": ("wheel_fl", "wheel_rl"),
@@ -88,6 +94,7 @@ def pyoma2_band(acc: np.ndarray, fs_hz: float, band: Band) -> tuple[np.ndarray, 
     if band.highpass_hz is not None:
         setup.filter_data(Wn=(band.highpass_hz, band.lowpass_hz), order=4, btype="bandpass")
     hard = {"xi_max": 0.5, "mpc_lim": 0.0, "mpd_lim": 1.0, "CoV_max": np.inf}
+    band = replace(band, orders=PYOMA2_ORDERS.get(band.name, band.orders))
     orders = np.diff(band.orders)
     ssi = SSI(
         name="ssicov",
