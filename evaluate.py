@@ -35,6 +35,7 @@ from features.cli_support import (
     output_folder,
     parse_corner_values,
     run_main,
+    warn,
     whole_number,
 )
 from features.errors import FeaturesError
@@ -188,22 +189,22 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
         window = (data.meta["config"].get("duration_s"), data.meta["config"].get("fs_hz"))
         trained = (model.config_.get("duration_s"), model.config_.get("fs"))
         if None not in (*window, *trained) and window != trained:
-            print(
-                f"warning: {data.path}: windows of {window[0]:g} s at {window[1]:g} Hz, the model "
-                f"was trained on {trained[0]:g} s at {trained[1]:g} Hz: scores not comparable",
-                file=sys.stderr,
+            warn(
+                data.path,
+                f"windows of {window[0]:g} s at {window[1]:g} Hz, the model was trained on "
+                f"{trained[0]:g} s at {trained[1]:g} Hz: scores not comparable",
             )
         if other_code(model.config_.get("code_fingerprint"), data.meta.get("code_fingerprint")):
-            print(
-                f"warning: {data.path}: made by other generator/features code than the model's "
-                "training data: retrain, or score data of the training code, for comparable scores",
-                file=sys.stderr,
+            warn(
+                data.path,
+                "made by other generator/features code than the model's training data: "
+                "retrain, or score data of the training code, for comparable scores",
             )
         if shared := shared_episodes(model.config_, data, "val"):
-            print(
-                f"warning: {data.path}: {shared} of its {len(data)} episodes are the model's "
-                "validation drives (early stopping, alarm threshold): its scores are optimistic",
-                file=sys.stderr,
+            warn(
+                data.path,
+                f"{shared} of its {len(data)} episodes are the model's validation drives "
+                "(early stopping, alarm threshold): its scores are optimistic",
             )
         m, _, m_defl = score(model, data)
         b, _, b_defl = score(baseline, data)
@@ -293,10 +294,10 @@ def main(argv: list[str] | None = None) -> int:
         from models.recordings import diagnose_files
 
         if other_code(model.config_.get("code_fingerprint"), code_fingerprint()):
-            print(
-                f"warning: {args.model}: trained on features of other generator/features code "
-                "than this version's: retrain for verdicts you can rely on",
-                file=sys.stderr,
+            warn(
+                args.model,
+                "trained on features of other generator/features code than this version's: "
+                "retrain for verdicts you can rely on",
             )
         predictor = ThresholdBaseline.load(baseline_path) if args.baseline else model
         return diagnose_files(args, predictor, model)

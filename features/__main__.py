@@ -9,7 +9,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from features.analysis import Analysis, analyse
-from features.cli_support import ArgumentParser, UsageError, output_folder, run_main, whole_number
+from features.cli_support import (
+    ArgumentParser,
+    UsageError,
+    output_folder,
+    run_main,
+    warn,
+    whole_number,
+)
 from features.errors import FeaturesError, IdentificationError
 from features.plots import plot_mode_shapes
 from features.recording import CHANNELS, read_recording
@@ -110,7 +117,7 @@ def _ssi(args) -> int:
         output_folder(args.plot_dir, "--plot-dir")
     recording = read_recording(args.recording, fs_hz=args.fs)
     for warning in recording.warnings:
-        print(f"warning: {recording.source}: {warning}", file=sys.stderr)
+        warn(recording.source, warning)
     try:
         analysis = analyse(recording.acc, recording.fs_hz, method=args.method)
     except IdentificationError as exc:

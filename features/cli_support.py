@@ -14,6 +14,11 @@ class UsageError(Exception):
     """A command-line argument is invalid; the message names it."""
 
 
+def warn(source: str | os.PathLike[str], message: str) -> None:
+    """Print ``warning: <source>: <message>`` on stderr, one line per warning."""
+    print(f"warning: {source}: {message}", file=sys.stderr)
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """An ``argparse`` parser whose errors are one line on stderr and exit status 2."""
 

@@ -241,7 +241,7 @@ left-right half-differences ``(a_fl - a_fr) / 2`` and ``(a_rl - a_rr) / 2``. For
 car symmetric left to right these see the roll and none of the heave and pitch,
 whatever the road; the corner correlations would also hold the sampling noise
 of the cross-correlations between the two groups of modes."""
-SYMMETRIC = np.abs(ANTISYMMETRIC)
+SYMMETRIC = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
 """``P`` (4 x 2): the corner accelerations of the front and rear left-right
 half-sums ``(a_fl + a_fr) / 2`` and ``(a_rl + a_rr) / 2``: the heave and pitch,
 none of the roll (the counterpart of :data:`ANTISYMMETRIC`)."""
@@ -254,11 +254,8 @@ def output_maps(space: str, geometry: BodyGeometry) -> tuple[np.ndarray, np.ndar
     """
     if space == "wheel":
         return geometry.to_wheel_space(), geometry.from_wheel_space()
-    if space == "symmetric":
-        return np.linalg.pinv(SYMMETRIC), SYMMETRIC
-    if space == "antisymmetric":
-        return np.linalg.pinv(ANTISYMMETRIC), ANTISYMMETRIC
-    return None
+    half = {"symmetric": SYMMETRIC, "antisymmetric": ANTISYMMETRIC}.get(space)
+    return None if half is None else (np.linalg.pinv(half), half)
 
 
 @dataclass(frozen=True)

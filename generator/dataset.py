@@ -33,6 +33,7 @@ meta                  () str                JSON: generator version, code finger
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import zipfile
@@ -388,11 +389,12 @@ _NOT_IN_DATASETS = ("__main__.py", "study.py", "plots.py")
 """Modules that take no part in making a dataset (command lines, figures, the study)."""
 
 
+@functools.cache
 def code_fingerprint() -> str:
     """Hash of the simulator's and the feature extraction's source code.
 
-    Part of every cache key, so a cached dataset is never reused by code that
-    would make it differently.
+    Part of every cache key and of every dataset's metadata, so a cached dataset
+    is never reused by code that would make it differently; read once per process.
     """
     import hashlib
 
