@@ -14,8 +14,8 @@ velocities (same level, no left/right coherence, no front/rear delay): the
 input output-only SSI assumes. The difference between the two runs is the bias
 that a real road's coloured input causes (see README, "SSI accuracy").
 
-    python benchmarks/ssi_accuracy.py [--seeds 100] [--durations 120 60 30] [--inputs road]
-        [--speed-kmh 40]
+    python benchmarks/ssi_accuracy.py [--seeds 100] [--first-seed 0] [--durations 120 60 30]
+        [--inputs road] [--speed-kmh 40]
 """
 
 from __future__ import annotations
@@ -56,6 +56,9 @@ def independent_inputs_drive(seed: int, duration_s: float, speed_kmh: float) -> 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=100)
+    parser.add_argument(
+        "--first-seed", type=int, default=0, help="road seeds first-seed ... first-seed + seeds - 1"
+    )
     parser.add_argument("--durations", type=float, nargs="+", default=[120.0, 60.0, 30.0])
     parser.add_argument("--inputs", choices=("road", "independent"), default="road")
     parser.add_argument("--method", choices=("cov", "data"), default="cov")
@@ -67,7 +70,7 @@ def main() -> None:
     print("errors: median absolute (signed) relative error vs the model's damped poles")
     for duration in args.durations:
         rows = {label: [] for label in (*LABELS, *AXLES)}
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             if args.inputs == "road":
                 acc = simulate_drive(
                     presets.paper(),

@@ -65,15 +65,22 @@ def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
 
 def cluster_variances(ssi: SsiResult, stabilization: Stabilization) -> list[np.ndarray]:
     """Per selected mode, the channel-wise median of :func:`mode_variance` over the
-    poles of its group in the stabilization diagram ((m/s^2)^2); one solve per model order."""
-    members = np.flatnonzero(stabilization.cluster >= 0)
-    per_pole = np.empty((members.size, ssi.r0.shape[0]))
+    poles of its group in the stabilization diagram ((m/s^2)^2); one solve per model order.
+
+    A pole in the groups of several modes (a healthy axle's in-phase wheel hop, which
+    both wheels' modes hold) contributes its variance divided by their number, so
+    that no energy is counted twice.
+    """
+    claims = np.zeros(stabilization.order.size, dtype=int)
+    for group in stabilization.members:
+        claims[group] += 1
+    members = np.flatnonzero(claims)
+    per_pole = np.zeros((stabilization.order.size, ssi.r0.shape[0]))
     for model in ssi.models:
-        here = np.flatnonzero(stabilization.order[members] == model.order)
+        here = members[stabilization.order[members] == model.order]
         if here.size:
-            per_pole[here] = _pole_variances(model, stabilization.index[members[here]])
-    cluster = stabilization.cluster[members]
-    return [np.median(per_pole[cluster == k], axis=0) for k in range(len(stabilization.modes))]
+            per_pole[here] = _pole_variances(model, stabilization.index[here]) / claims[here, None]
+    return [np.median(per_pole[group], axis=0) for group in stabilization.members]
 
 
 def energy_shares(variances: list[np.ndarray], total_variance: float) -> tuple[np.ndarray, float]:

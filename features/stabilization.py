@@ -101,8 +101,10 @@ class Stabilization:
         Passed the physical filter.
     stable : ndarray of bool, shape (k,)
         Physical and stable.
-    cluster : ndarray of int, shape (k,)
-        Index into :attr:`modes` of the selected mode the pole belongs to, -1 if none.
+    members : tuple of ndarray of int
+        Per selected mode, the poles (indices into the arrays above) it was
+        estimated from. The wheel band's groups may share poles
+        (:func:`_wheel_groups`); the other groupings' do not.
     modes : tuple of Mode
         Selected modes, ascending in frequency.
     """
@@ -115,7 +117,7 @@ class Stabilization:
     zeta: np.ndarray
     physical: np.ndarray
     stable: np.ndarray
-    cluster: np.ndarray
+    members: tuple[np.ndarray, ...]
     modes: tuple[Mode, ...]
 
 
@@ -351,6 +353,35 @@ Half the 8 % by which a 20 % deflation lowers a wheel's hop frequency, so that
 a deflated wheel's poles and its healthy neighbours' are not pooled.
 """
 
+WHEEL_SCORE_RATIO = 0.5
+"""A wheel-band pole counts for every wheel whose template it matches at least this
+fraction as well as its best one (ratio of :func:`wheel_scores`, -).
+
+A healthy axle's in-phase hop moves the body like both of its wheels at once
+(MAC 2/3 with each template), so its poles should count for both; assigned to
+their best-matching wheel alone, they went to one side or the other by noise,
+and one label lost the support. A hop localised on one wheel scores 1/9 on the
+others and stays with its own.
+"""
+
+MAX_WHEEL_ROLL_SHARE = 0.8
+"""Largest share of the roll coordinate in a wheel-band pole's wheel-space shape for
+the pole to count for any wheel (-).
+
+The anti-phase hops of the front and of the rear axle both roll the body, in the
+same pattern, so a roll-dominated pole does not say which axle it belongs to (it
+scores about 1/3 on all four templates); counted for the rear wheels, the
+front's anti-phase poles pulled their modes several percent low. A hop
+localised on one wheel has a roll share of 1/3, an in-phase one none, a pure
+anti-phase one 1. The limit is tuned: at 2/3, half-way between localised and
+anti-phase, the healthy rear modes came out closest (1.8 % median error), but
+the identified shapes of deflated wheels, which mix with the anti-phase hops,
+were excluded too often (a 40 % deflation found in 84 % of 60 s drives instead
+of 90 %, ``benchmarks/wheel_detection.py --seeds 60``); without a limit the
+deflated wheels were found in 93 %, but the healthy rear modes were 3-5 % low.
+The roll-dominated poles stay in the diagram, unselected.
+"""
+
 
 def wheel_scores(shapes: np.ndarray, geometry: BodyGeometry | None = None) -> np.ndarray:
     """MAC of corner shapes with the four wheel templates, computed in wheel space (-).
@@ -385,14 +416,30 @@ def _wheel_groups(
 
     The four wheel-hop modes overlap in frequency (half-power bandwidth
     ``2 zeta f`` of about 5 Hz, against 0.7-1.5 Hz between them), so they are
-    told apart by shape: each pole goes to the wheel of its best
-    :func:`wheel_scores`, and each wheel's mode is the density mode of
-    :func:`_pattern_groups` within :data:`WHEEL_WINDOW`.
+    told apart by shape: a pole counts for every wheel it matches within
+    :data:`WHEEL_SCORE_RATIO` of its best :func:`wheel_scores` (both wheels of
+    an axle for its in-phase hop), unless its shape is roll-dominated
+    (:data:`MAX_WHEEL_ROLL_SHARE`), and each wheel's mode is the density mode of
+    :func:`_pattern_groups` within :data:`WHEEL_WINDOW`. The groups may share
+    poles: the in-phase hop of a healthy axle, whose two wheels' modes coincide,
+    gives both of them a mode (:func:`features.energy.cluster_variances` splits
+    a shared pole's energy between them).
     """
     if candidates.size == 0:
         return []
-    dominant = np.argmax(wheel_scores(shapes[candidates], geometry), axis=1)
-    return _pattern_groups(candidates, dominant, range(4), WHEEL_WINDOW, order, f_hz, min_orders)
+    scores = wheel_scores(shapes[candidates], geometry)
+    ws = shapes[candidates] @ geometry.to_wheel_space().T  # heave, pitch, roll
+    roll_share = np.abs(ws[:, 2]) ** 2 / np.maximum(np.sum(np.abs(ws) ** 2, axis=1), 1e-300)
+    counts = (scores >= WHEEL_SCORE_RATIO * scores.max(axis=1, keepdims=True)) & (
+        roll_share <= MAX_WHEEL_ROLL_SHARE
+    )[:, None]
+    groups = []
+    for wheel in range(4):
+        dominant = np.where(counts[:, wheel], wheel, -1)
+        groups += _pattern_groups(
+            candidates, dominant, [wheel], WHEEL_WINDOW, order, f_hz, min_orders
+        )
+    return groups
 
 
 def stabilize(
@@ -443,11 +490,10 @@ def stabilize(
         groups = [g for g in groups if np.unique(order[g]).size >= min_orders]
     groups.sort(key=lambda g: (-np.unique(order[g]).size, float(np.median(f_hz[g]))))
     groups = sorted(groups[: band.n_modes], key=lambda g: float(np.median(f_hz[g])))
-    cluster = np.full(order.size, -1)
-    for k, g in enumerate(groups):
-        cluster[g] = k
     modes = tuple(_mode_of(g, band, order, index, f_hz, zeta, shapes) for g in groups)
-    return Stabilization(band, criteria, order, index, f_hz, zeta, physical, stable, cluster, modes)
+    return Stabilization(
+        band, criteria, order, index, f_hz, zeta, physical, stable, tuple(groups), modes
+    )
 
 
 class BandView(Protocol):

@@ -314,14 +314,24 @@ def test_map_outputs_keeps_poles_and_maps_correlations() -> None:
 
 
 def test_wheel_band_finds_a_deflated_front_wheel_lowered() -> None:
+    # 40 % deflation lowers the front-left hop pole by 14 % (10.705 -> 9.216 Hz).
+    # On ten 60 s drives (seeds 1-10, road shared with the healthy drive) the
+    # deflated wheel must be found in at least 9 and its frequency lowered by
+    # more than 5 % in the median (measured: found in 10, median ratio 0.934;
+    # one drive is not lowered at all, so single drives are no test).
     from features.analysis import analyse
     from generator import presets, simulate_drive
 
-    healthy = analyse(simulate_drive(presets.paper(), duration_s=60.0, seed=1).acc, 200.0)
-    faulty_params = presets.paper().with_deflation(fl=40)
-    faulty = analyse(simulate_drive(faulty_params, duration_s=60.0, seed=1).acc, 200.0)
-    f_ok, f_bad = healthy.by_label()["wheel_fl"].f_hz, faulty.by_label()["wheel_fl"].f_hz
-    assert f_bad < 0.95 * f_ok
+    ratios = []
+    for seed in range(1, 11):
+        healthy = analyse(simulate_drive(presets.paper(), duration_s=60.0, seed=seed).acc, 200.0)
+        faulty_params = presets.paper().with_deflation(fl=40)
+        faulty = analyse(simulate_drive(faulty_params, duration_s=60.0, seed=seed).acc, 200.0)
+        ok, bad = healthy.by_label().get("wheel_fl"), faulty.by_label().get("wheel_fl")
+        if ok is not None and bad is not None:
+            ratios.append(bad.f_hz / ok.f_hz)
+    assert len(ratios) >= 9
+    assert np.median(ratios) < 0.95
 
 
 @pytest.mark.parametrize("fs_hz", [200.0, 256.0, 500.0])
