@@ -18,9 +18,11 @@ Wheel-hop modes (wheel_fl ... wheel_rr)
     M_b^-1 G^T`` (``M_b = diag(m_s, I_pitch, I_roll)``, ``G`` the corner geometry).
     These columns are the wheel templates; a wheel-band mode takes the label of
     the template it matches best (MAC, Hungarian pairing, at least
-    :data:`MIN_WHEEL_MAC`). A symmetric axle's two hop modes nearly coincide; when
-    SSI finds only one mode for an axle and it matches both wheels' templates, both
-    labels get it, marked ``merged``.
+    :data:`MIN_WHEEL_MAC`). A symmetric axle's two hop modes nearly coincide: the
+    stabilization gives each wheel its own mode even when both come from the same
+    poles (:data:`features.stabilization.WHEEL_SCORE_RATIO`); when SSI still finds
+    only one mode for an axle and it matches both wheels' templates, both labels
+    get it, marked ``merged``.
 """
 
 from __future__ import annotations

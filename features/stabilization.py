@@ -361,7 +361,11 @@ A healthy axle's in-phase hop moves the body like both of its wheels at once
 (MAC 2/3 with each template), so its poles should count for both; assigned to
 their best-matching wheel alone, they went to one side or the other by noise,
 and one label lost the support. A hop localised on one wheel scores 1/9 on the
-others and stays with its own.
+others and stays with its own. On 100 drives of 120 s (``benchmarks/ssi_accuracy.py``)
+this, with :data:`MAX_WHEEL_ROLL_SHARE`, found the front wheels' modes in 95 / 91 %
+of the drives instead of 86 / 72 % (95 / 93 % instead of 70 / 73 % on the held-out
+seeds 100-199), and a deflated wheel (``benchmarks/wheel_detection.py --seeds 60``)
+in 93 / 91 % of 60 s drives at 20 / 40 % deflation instead of 81 / 81 %.
 """
 
 MAX_WHEEL_ROLL_SHARE = 0.8
