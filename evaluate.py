@@ -157,7 +157,7 @@ def ssi_ms_per_window(duration_s: float, fs_hz: float, n: int = 5) -> float:
 
 
 def shared_episodes(config: dict[str, Any], data: Dataset, split: str) -> int:
-    """Episodes of ``data`` that were in the model's ``split`` ("train" or "val").
+    """Episodes of ``data`` that were in the model's ``split`` ("train", "val" or "calibration").
 
     Episode seeds depend on a dataset's master seed and index alone
     (:func:`generator.dataset.episode_seeds`), so the checkpoint's record of the
@@ -200,12 +200,13 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
                 "made by other generator/features code than the model's training data: "
                 "retrain, or score data of the training code, for comparable scores",
             )
-        if shared := shared_episodes(model.config_, data, "val"):
-            warn(
-                data.path,
-                f"{shared} of its {len(data)} episodes are the model's validation drives "
-                "(early stopping, alarm threshold): its scores are optimistic",
-            )
+        for split, role in (("val", "validation"), ("calibration", "alarm-threshold")):
+            if shared := shared_episodes(model.config_, data, split):
+                warn(
+                    data.path,
+                    f"{shared} of its {len(data)} episodes are the model's {role} drives "
+                    "(early stopping, alarm threshold): its scores are optimistic",
+                )
         m, _, m_defl = score(model, data)
         b, _, b_defl = score(baseline, data)
         report["splits"][name] = {"path": data.path, "model": m, "baseline": b}

@@ -5,16 +5,22 @@
 
 With no datasets given, the default training and validation splits are made with
 the Gymnasium generator (``python -m generator dataset`` does the same) and cached
-under ``--cache-dir``, so a second run starts training at once. Splits use
-disjoint master seeds (train 1000, validation 2000; evaluate.py's test split
-3000), so no scenario is in two of them. Writes ``runs/<name>/model.pt`` (the
-network, its normaliser, feature schema, configuration and validation metrics)
-and ``runs/<name>/baseline.json``, and prints the validation scores of both.
+under ``--cache-dir``, so a second run starts training at once; so is a split of
+healthy drives that, with the validation split's healthy drives, sets the alarm
+threshold (``--calibration`` gives one, ``--calibration-episodes 0`` or a given
+``--val`` without it leaves the validation split's alone). Splits use disjoint
+master seeds (train 1000, validation 2000, calibration 2500; evaluate.py's test
+split 3000), so no scenario is in two of them. Writes ``runs/<name>/model.pt``
+(the network, its normaliser, feature schema, alarm threshold, configuration
+and validation metrics) and ``runs/<name>/baseline.json``, and prints the
+validation scores of both.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import itertools
 import json
 import os
 import sys
@@ -40,6 +46,8 @@ TRAIN_EPISODES = 8000
 VAL_EPISODES = 1000
 TRAIN_SEED = 1000  # master seeds of the splits: never shared (evaluate.py uses 3000)
 VAL_SEED = 2000
+CALIBRATION_EPISODES = 1000  # healthy drives that set the alarm threshold, with val's healthy ones
+CALIBRATION_SEED = 2500
 DURATION_S = 60.0  # window length of one drive (s)
 FS_HZ = 200.0
 CAR_POOL = (0, 50)  # training fleet: cars 0-49 of the pool; evaluate.py's unseen cars are others
@@ -87,6 +95,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--train", help="training dataset (.npz); default: generated and cached")
     parser.add_argument("--val", help="validation dataset (.npz); default: generated and cached")
+    parser.add_argument(
+        "--calibration",
+        help="dataset (.npz) whose healthy drives set the alarm threshold with the validation "
+        "split's; default: generated and cached when --val is not given",
+    )
     parser.add_argument("--out-dir", default=OUT_DIR)
     parser.add_argument("--name", default=NAME, help="run name: writes OUT_DIR/NAME/")
     parser.add_argument("--epochs", type=whole_number(1), default=MAX_EPOCHS, help="maximum epochs")
@@ -96,6 +109,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--device", default="cpu", help="cpu or cuda (if available)")
     parser.add_argument("--train-episodes", type=whole_number(1), default=TRAIN_EPISODES)
     parser.add_argument("--val-episodes", type=whole_number(1), default=VAL_EPISODES)
+    parser.add_argument(
+        "--calibration-episodes",
+        type=whole_number(0),
+        default=CALIBRATION_EPISODES,
+        help="healthy drives of the default calibration split (0: none)",
+    )
     parser.add_argument("--duration-s", type=float, default=DURATION_S)
     parser.add_argument("--fs", type=float, default=FS_HZ)
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
@@ -135,30 +154,48 @@ def main(argv: list[str] | None = None) -> int:
         if args.val
         else default_split("val", args.val_episodes, VAL_SEED, args, ranges)
     )
-    for data in (train, val):
+    # Healthy drives for the alarm threshold besides the validation split's: the given
+    # ones, or (with the default validation split) a generated split of healthy drives.
+    calibration = None
+    if args.calibration:
+        calibration = load(args.calibration)
+    elif not args.val and args.calibration_episodes:
+        healthy_only = dataclasses.replace(ranges, healthy_share=1.0)
+        calibration = default_split(
+            "calibration", args.calibration_episodes, CALIBRATION_SEED, args, healthy_only
+        )
+    named = {"training data": train, "validation split": val, "calibration split": calibration}
+    splits = {name: d for name, d in named.items() if d is not None}
+    for data in splits.values():
         data.require_schema(SCHEMA)
+    if calibration is not None and not np.any(calibration.arrays["label"] == 0):
+        raise UsageError(f"{calibration.path}: no healthy drive to set the alarm threshold")
     healthy = int(np.sum(train.arrays["label"] == 0))
     if healthy < MIN_HEALTHY_TRAIN:
         raise UsageError(
             f"{train.path}: {healthy} healthy drives; the baseline's references need at "
             f"least {MIN_HEALTHY_TRAIN}"
         )
-    seeds = [d.arrays.get("episode_seed", np.empty(0, np.uint64)) for d in (train, val)]
-    shared = np.intersect1d(*seeds).size
-    if shared:
-        raise UsageError(
-            f"{val.path}: {shared} of its episodes are also in the training data "
-            f"{train.path}: make the splits with different --seed"
-        )
-    windows = {(d.meta["config"]["fs_hz"], d.meta["config"]["duration_s"]) for d in (train, val)}
-    if len(windows) > 1:
-        raise UsageError(
-            f"{val.path}: its windows ({val.meta['config']['duration_s']:g} s at "
-            f"{val.meta['config']['fs_hz']:g} Hz) differ from the training data's "
-            f"({args.duration_s:g} s at {args.fs:g} Hz)"
-        )
+    for (name, first), (_, other) in itertools.combinations(splits.items(), 2):
+        seeds = [d.arrays.get("episode_seed", np.empty(0, np.uint64)) for d in (first, other)]
+        if shared := np.intersect1d(*seeds).size:
+            raise UsageError(
+                f"{other.path}: {shared} of its episodes are also in the {name} {first.path}: "
+                "make the splits with different --seed"
+            )
+    for data in list(splits.values())[1:]:
+        if (data.meta["config"]["fs_hz"], data.meta["config"]["duration_s"]) != (
+            args.fs,
+            args.duration_s,
+        ):
+            raise UsageError(
+                f"{data.path}: its windows ({data.meta['config']['duration_s']:g} s at "
+                f"{data.meta['config']['fs_hz']:g} Hz) differ from the training data's "
+                f"({args.duration_s:g} s at {args.fs:g} Hz)"
+            )
 
-    # 2. The network, with early stopping on the validation loss.
+    # 2. The network, with early stopping on the validation loss, and its alarm threshold
+    #    from the healthy drives it was not trained on.
     from tqdm import tqdm
 
     model = TyreFaultClassifier(device=args.device, max_epochs=args.epochs, seed=args.seed)
@@ -169,6 +206,10 @@ def main(argv: list[str] | None = None) -> int:
             bar.update(1)
 
         model.fit(train.features, targets(train), val.features, targets(val), progress=progress)
+
+    if calibration is not None:
+        healthy = [d.features[d.arrays["label"] == 0] for d in (val, calibration)]
+        model.calibrate(np.concatenate(healthy))
 
     # 3. The baseline, on the same training data.
     baseline = ThresholdBaseline().fit(train.features, targets(train))
@@ -181,10 +222,12 @@ def main(argv: list[str] | None = None) -> int:
         "val": val.path,
         "train_meta": train.meta["config"],
         "val_meta": val.meta["config"],
+        "calibration": None if calibration is None else calibration.path,
+        "calibration_meta": None if calibration is None else calibration.meta["config"],
         "code_fingerprint": train.meta.get("code_fingerprint"),
         "epochs_run": len(model.history_),
         "best_epoch": model.best_epoch_,
-        **{k: v for k, v in vars(args).items() if k not in ("train", "val")},
+        **{k: v for k, v in vars(args).items() if k not in ("train", "val", "calibration")},
     }
     save_checkpoint(model, out / "model.pt", config=config, metrics=metrics)
     baseline.save(out / "baseline.json")

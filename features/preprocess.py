@@ -440,9 +440,9 @@ Identified in wheel space (``space="wheel"``, :meth:`BodyGeometry.to_wheel_space
 and grouped by wheel (``grouping="wheel"``): see the module docstring. A wheel's
 mode needs poles from 20 % of the orders (``min_support=0.2``): a deflated
 wheel's mode, split from its partner, is supported by fewer orders than the
-healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation, 0.3 found the
-deflated wheel in 83 % of the drives, 0.2 in 96-100 %;
-``benchmarks/wheel_detection.py``).
+healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation and 1 % noise,
+0.3 found the deflated wheel in 80 % of the drives, 0.2 in 90 %;
+``benchmarks/wheel_detection.py --seeds 60 --speeds 40 --noise 0.01 --deflations 40``).
 """
 
 ROLL = replace(

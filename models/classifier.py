@@ -31,14 +31,19 @@ Architecture and choices
   ``class_balance`` (the healthy class is rarer than all faults together), plus
   ``deflation_weight`` x Huber loss of the deflation in units of 10 %.
 - Decision: a fault is declared when ``1 - p(none)`` exceeds a threshold set on
-  the validation split so that ``false_alarm_budget`` (1 %) of its healthy drives
-  raise an alarm. The target is at most 2 % false alarms (the issue's, and the
-  industry's position: false alarms erode trust in a warning lamp); the budget
-  is half of it because the quantile comes from about 200 healthy validation
-  drives, whose binomial spread at 2 % is +-1 point: a 2 % budget met the target
-  on one training run (1.1 % on the test split) and missed it on the next (2.2 %,
-  4 of 181 healthy drives). ``false_alarm_budget=None`` restores the
-  most-probable-class rule (more detections, about 5 % false alarms).
+  healthy drives the network was not trained on so that ``false_alarm_budget``
+  (1 %) of them raise an alarm: :meth:`fit` sets it on the validation split's,
+  :meth:`calibrate` on any others (``train.py`` adds 1,000 healthy calibration
+  drives to the validation split's 200). The target is at most 2 % false alarms
+  (the issue's, and the industry's position: false alarms erode trust in a
+  warning lamp); the budget is half of it because a quantile from about 200
+  healthy drives spreads by +-1 point at 2 %: a 2 % budget met the target on one
+  training run (1.1 % on the test split) and missed it on the next (2.2 %, 4 of
+  181 healthy drives), and so did a 1 % budget set on the validation split alone
+  once the wheel grouping changed (2.2 % on the test split; the same network
+  with the threshold from 1,205 healthy drives: 1.1 %).
+  ``false_alarm_budget=None`` restores the most-probable-class rule (more
+  detections, about 5 % false alarms).
 - Training: AdamW, mini-batches, early stopping on the validation loss with
   ``patience`` epochs and the best weights restored. All randomness (weight
   initialisation, shuffling, dropout, the internal validation split) comes from
@@ -272,9 +277,30 @@ class TyreFaultClassifier(BaseEstimator):
                 "set: the classifier falls back to the most probable class",
                 stacklevel=2,
             )
-        elif self.false_alarm_budget is not None:
-            score = 1.0 - self.predict_proba(X_val[healthy])[:, 0]
-            self.alarm_threshold_ = alarm_threshold(score, self.false_alarm_budget)
+        else:
+            self.calibrate(X_val[healthy])
+        return self
+
+    def calibrate(self, X_healthy: np.ndarray) -> TyreFaultClassifier:
+        """Set :attr:`alarm_threshold_` so that ``false_alarm_budget`` of these healthy
+        drives raise an alarm (:func:`fit` does it on the validation split's).
+
+        The more healthy drives, the steadier the threshold: a 1 % quantile of 200
+        drives rests on the two highest scores. Does nothing when
+        ``false_alarm_budget`` is None.
+
+        Raises
+        ------
+        ValueError
+            If ``X_healthy`` holds no drive.
+        """
+        if self.false_alarm_budget is None:
+            return self
+        X_healthy = np.asarray(X_healthy, dtype=np.float64)
+        if len(X_healthy) == 0:
+            raise ValueError("calibrate needs at least one healthy drive")
+        score = 1.0 - self.predict_proba(X_healthy)[:, 0]
+        self.alarm_threshold_ = alarm_threshold(score, self.false_alarm_budget)
         return self
 
     def _train(

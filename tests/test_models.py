@@ -1,5 +1,6 @@
 """Classifier, baseline, checkpoints, train.py and evaluate.py."""
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -31,10 +32,9 @@ def _synthetic(n=1000, seed=0):
     return x, np.column_stack([label, deflation])
 
 
-@pytest.fixture(scope="module")
-def easy_split():
-    """A small, easy split: noise off, 40 % deflations, one speed and road."""
-    ranges = ScenarioRanges(
+def easy_ranges() -> ScenarioRanges:
+    """Noise off, 40 % deflations, one speed and road."""
+    return ScenarioRanges(
         deflation_pct=(40.0, 40.0),
         noise=(0.0, 0.0),
         speed_kmh=(40.0, 40.0),
@@ -42,6 +42,12 @@ def easy_split():
         payload_kg=(0.0, 0.0),
         gain_error_pct=0.0,
     )
+
+
+@pytest.fixture(scope="module")
+def easy_split():
+    """A small, easy split of :func:`easy_ranges`."""
+    ranges = easy_ranges()
     train = generate(
         DatasetConfig(episodes=150, seed=11, duration_s=40.0, ranges=ranges), workers=2
     )
@@ -94,6 +100,18 @@ def test_classifier_threshold_spends_its_false_alarm_budget_on_validation():
     model = TyreFaultClassifier(max_epochs=3, false_alarm_budget=0.02).fit(x, y, xv, yv)
     healthy = yv[:, 0] == 0
     assert np.sum(model.predict(xv[healthy]) > 0) == int(0.02 * healthy.sum())
+
+
+def test_calibrate_sets_the_threshold_on_the_given_healthy_drives():
+    x, y = _synthetic(n=1200)
+    xv, yv = _synthetic(n=300, seed=4)
+    model = TyreFaultClassifier(max_epochs=3, false_alarm_budget=0.01).fit(x, y, xv, yv)
+    xc, yc = _synthetic(n=3000, seed=5)
+    healthy = xc[yc[:, 0] == 0]
+    model.calibrate(healthy)
+    assert np.sum(model.predict(healthy) > 0) == int(0.01 * len(healthy))
+    with pytest.raises(ValueError, match="at least one healthy drive"):
+        model.calibrate(healthy[:0])
 
 
 def test_no_healthy_validation_drive_warns_and_falls_back_to_the_argmax():
@@ -222,6 +240,42 @@ def test_train_writes_model_and_baseline_and_prints_a_table(tiny_run):
     assert (model.config_["duration_s"], model.config_["fs"]) == (40.0, 200.0)
 
 
+def test_train_sets_the_alarm_threshold_on_validation_and_calibration_drives(
+    tiny_run, easy_split, tmp_path
+):
+    from conftest import run_cli
+
+    folder, _ = tiny_run
+    healthy = dataclasses.replace(easy_ranges(), healthy_share=1.0)
+    calibration = generate(
+        DatasetConfig(episodes=40, seed=13, duration_s=40.0, ranges=healthy), workers=2
+    )
+    save(calibration, tmp_path / "cal.npz")
+    result = run_cli(
+        "train.py",
+        "--train",
+        str(folder / "train.npz"),
+        "--val",
+        str(folder / "val.npz"),
+        "--calibration",
+        str(tmp_path / "cal.npz"),
+        "--out-dir",
+        str(tmp_path / "runs"),
+        "--epochs",
+        "20",
+    )
+    assert result.returncode == 0, result.stderr
+    model = load_checkpoint(tmp_path / "runs/default/model.pt")
+    assert model.config_["calibration"] == str(tmp_path / "cal.npz")
+    val = easy_split[1]
+    pooled = np.concatenate(
+        [val["features"][val["label"] == 0], calibration["features"][calibration["label"] == 0]]
+    )
+    assert pooled.shape == (int(np.sum(val["label"] == 0)) + 40, len(SCHEMA.names))
+    expected = alarm_threshold(1.0 - model.predict_proba(pooled)[:, 0], 0.01)
+    assert model.alarm_threshold_ == pytest.approx(expected)
+
+
 def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
     folder, _ = tiny_run
     report = folder / "report"
@@ -340,3 +394,10 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
         "train.py", "--train", str(tmp_path / "faulty.npz"), "--val", str(folder / "val.npz")
     )
     assert_one_line_error(only_faults, "faulty.npz: 0 healthy drives")
+    val = str(folder / "val.npz")
+    no_healthy = cli(
+        "train.py", "--train", same, "--val", val, "--calibration", str(tmp_path / "faulty.npz")
+    )
+    assert_one_line_error(no_healthy, "faulty.npz: no healthy drive to set the alarm threshold")
+    reused = cli("train.py", "--train", same, "--val", val, "--calibration", same)
+    assert_one_line_error(reused, "also in the training data")
