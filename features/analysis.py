@@ -14,7 +14,7 @@ import numpy as np
 
 from features.axle import AxleSummary, axle_summary
 from features.blas import one_blas_thread
-from features.energy import cluster_variances, energy_shares
+from features.energy import cluster_variances, energy_shares, own_fractions
 from features.identify import Identification, identify
 from features.labels import BodyGeometry, label_modes
 from features.preprocess import DEFAULT_BANDS, Band, remove_trend
@@ -146,7 +146,8 @@ def analyse(
     total = float(np.sum(np.var(detrended, axis=0)))
     found = [(band, mode) for band in ident.bands for mode in band.modes]
     variances = [v for band in ident.bands for v in cluster_variances(band.ssi, band.stabilization)]
-    shares, residual = energy_shares(variances, total)
+    own = np.concatenate([own_fractions(band.stabilization) for band in ident.bands])
+    shares, residual = energy_shares(variances, total, own)
     labelling = label_modes([m.shape for _, m in found], [b.band.name for b, _ in found], geometry)
     modes = []
     for k, (band, mode) in enumerate(found):

@@ -16,7 +16,14 @@ detrended record (all frequencies), in percent. Because each band is filtered
 only outside its modes, band models keep the modes' absolute variances, and
 modes from different bands compare directly. The shares of all identified modes
 plus an explicit residual sum to 100 %; the residual holds sensor noise, energy
-outside the bands (above 25 Hz, between 5 and 6 Hz) and unidentified modes. The
+outside the bands (above 25 Hz, between 5 and 6 Hz) and unidentified modes. One
+exception: the two wheels of a healthy axle have near-degenerate hop modes, and
+their modes may both come from the same poles (the in-phase hop,
+:data:`features.stabilization.WHEEL_SCORE_RATIO`); each reports those poles'
+energy (the model's basis localised on each wheel gives each wheel about half of
+the pair's energy, and the in-phase hop carries about half when the left and
+right road inputs are incoherent, as they are at the wheel hop), and the
+residual counts it once (:func:`own_fractions`). The
 decomposition is not a partition: when close, heavily damped modes' correlation
 functions interfere, a share can be negative and a band's modes can add up to
 more than its variance, which drives the residual below zero (on 100 randomised
@@ -65,25 +72,29 @@ def mode_variance(ssi: SsiResult, order: int, index: int) -> np.ndarray:
 
 def cluster_variances(ssi: SsiResult, stabilization: Stabilization) -> list[np.ndarray]:
     """Per selected mode, the channel-wise median of :func:`mode_variance` over the
-    poles of its group in the stabilization diagram ((m/s^2)^2); one solve per model order.
-
-    A pole in the groups of several modes (a healthy axle's in-phase wheel hop, which
-    both wheels' modes hold) contributes its variance divided by their number, so
-    that no energy is counted twice.
-    """
-    claims = np.zeros(stabilization.order.size, dtype=int)
-    for group in stabilization.members:
-        claims[group] += 1
-    members = np.flatnonzero(claims)
+    poles of its group in the stabilization diagram ((m/s^2)^2); one solve per model order."""
+    members = np.unique(np.concatenate([np.empty(0, int), *stabilization.members]))
     per_pole = np.zeros((stabilization.order.size, ssi.r0.shape[0]))
     for model in ssi.models:
         here = members[stabilization.order[members] == model.order]
         if here.size:
-            per_pole[here] = _pole_variances(model, stabilization.index[here]) / claims[here, None]
+            per_pole[here] = _pole_variances(model, stabilization.index[here])
     return [np.median(per_pole[group], axis=0) for group in stabilization.members]
 
 
-def energy_shares(variances: list[np.ndarray], total_variance: float) -> tuple[np.ndarray, float]:
+def own_fractions(stabilization: Stabilization) -> np.ndarray:
+    """Per selected mode, the mean over its poles of 1 / (number of selected modes whose
+    groups hold the pole) (-): 1 for a mode with poles of its own, 1/2 for each of two
+    modes estimated from the same poles (a healthy axle's in-phase wheel hop)."""
+    claims = np.zeros(stabilization.order.size)
+    for group in stabilization.members:
+        claims[group] += 1
+    return np.array([np.mean(1.0 / claims[group]) for group in stabilization.members])
+
+
+def energy_shares(
+    variances: list[np.ndarray], total_variance: float, own: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Percent shares of the modes' variances (summed over channels) and the residual.
 
     Parameters
@@ -92,13 +103,17 @@ def energy_shares(variances: list[np.ndarray], total_variance: float) -> tuple[n
         :func:`mode_variance` of each identified mode.
     total_variance : float
         Sum over channels of the detrended record's variance ((m/s^2)^2).
+    own : ndarray, optional
+        :func:`own_fractions` of the modes (default all 1): energy that several
+        modes share enters the residual once.
 
     Returns
     -------
     shares : ndarray
         Percent of the total per mode.
     residual : float
-        ``100 - shares.sum()`` (%).
+        ``100 - sum(shares * own)`` (%).
     """
     shares = np.array([100.0 * float(np.sum(v)) / total_variance for v in variances])
-    return shares, 100.0 - float(shares.sum())
+    own = np.ones(shares.size) if own is None else np.asarray(own, dtype=float)
+    return shares, 100.0 - float(np.sum(shares * own))

@@ -426,8 +426,8 @@ def _wheel_groups(
     (:data:`MAX_WHEEL_ROLL_SHARE`), and each wheel's mode is the density mode of
     :func:`_pattern_groups` within :data:`WHEEL_WINDOW`. The groups may share
     poles: the in-phase hop of a healthy axle, whose two wheels' modes coincide,
-    gives both of them a mode (:func:`features.energy.cluster_variances` splits
-    a shared pole's energy between them).
+    gives both of them a mode (:func:`features.energy.own_fractions` counts a
+    shared pole's energy once in the residual).
     """
     if candidates.size == 0:
         return []

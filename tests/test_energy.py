@@ -1,9 +1,11 @@
 """Modal energy: the decomposition is exact, and it moves the paper's way on simulated drives."""
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from features.analysis import analyse
-from features.energy import mode_variance
+from features.energy import energy_shares, mode_variance, own_fractions
 from features.ssi import SsiResult, _model
 from features.study import model_modes
 from generator import RoadSpec, presets, simulate_drive
@@ -67,3 +69,17 @@ def test_bounce_energy_share_matches_the_exact_model():
         acc = simulate_drive(car, duration_s=120, noise=0.01, seed=100 + seed).acc
         shares.append(analyse(acc, 200.0).by_label()["bounce"].energy_pct)
     assert abs(np.mean(shares) - exact.energy_pct) < 1.5, (np.mean(shares), exact.energy_pct)
+
+
+def test_energy_that_two_modes_share_enters_the_residual_once():
+    # Two modes estimated from the same three poles (a healthy axle's in-phase hop
+    # claimed by both wheels) and one mode with poles of its own.
+    stab = SimpleNamespace(
+        order=np.arange(8), members=(np.array([0, 1, 2]), np.array([0, 1, 2]), np.array([5, 6]))
+    )
+    own = own_fractions(stab)
+    np.testing.assert_allclose(own, [0.5, 0.5, 1.0])
+    variances = [np.array([1.0, 1.0]), np.array([1.0, 1.0]), np.array([0.5, 0.5])]
+    shares, residual = energy_shares(variances, 10.0, own)
+    np.testing.assert_allclose(shares, [20.0, 20.0, 10.0])
+    assert abs(residual - (100.0 - 20.0 - 10.0)) < 1e-12
