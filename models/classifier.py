@@ -40,8 +40,8 @@ Architecture and choices
   healthy drives spreads by +-1 point at 2 %: a 2 % budget met the target on one
   training run (1.1 % on the test split) and missed it on the next (2.2 %, 4 of
   181 healthy drives), and so did a 1 % budget set on the validation split alone
-  once the wheel grouping changed (2.2 % on the test split; the same network
-  with the threshold from 1,205 healthy drives: 1.1 %).
+  once the wheel grouping changed (2.8 % on the test split, 5 of 181; the same
+  network with the threshold from 1,205 healthy drives: 1.1 %).
   ``false_alarm_budget=None`` restores the most-probable-class rule (more
   detections, about 5 % false alarms).
 - Training: AdamW, mini-batches, early stopping on the validation loss with
