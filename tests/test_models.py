@@ -203,28 +203,22 @@ def test_metrics_bins_and_false_alarms():
     assert s["deflation_mae_pct"] == pytest.approx(1.0)
 
 
+def _train_on_saved(folder: Path, out_dir: Path, *options: str):
+    """train.py for 20 epochs on ``folder``'s train.npz and val.npz."""
+    from conftest import run_cli
+
+    data = ("--train", str(folder / "train.npz"), "--val", str(folder / "val.npz"))
+    return run_cli("train.py", *data, "--out-dir", str(out_dir), "--epochs", "20", *options)
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory, easy_split):
     """train.py end to end on tiny saved datasets."""
-    from conftest import run_cli
-
     folder = tmp_path_factory.mktemp("run")
     train, test = easy_split
     save(train, folder / "train.npz")
     save(test, folder / "val.npz")
-    result = run_cli(
-        "train.py",
-        "--train",
-        str(folder / "train.npz"),
-        "--val",
-        str(folder / "val.npz"),
-        "--out-dir",
-        str(folder / "runs"),
-        "--name",
-        "tiny",
-        "--epochs",
-        "20",
-    )
+    result = _train_on_saved(folder, folder / "runs", "--name", "tiny")
     assert result.returncode == 0, result.stderr
     return folder, result
 
@@ -243,27 +237,13 @@ def test_train_writes_model_and_baseline_and_prints_a_table(tiny_run):
 def test_train_sets_the_alarm_threshold_on_validation_and_calibration_drives(
     tiny_run, easy_split, tmp_path
 ):
-    from conftest import run_cli
-
     folder, _ = tiny_run
     healthy = dataclasses.replace(easy_ranges(), healthy_share=1.0)
     calibration = generate(
         DatasetConfig(episodes=40, seed=13, duration_s=40.0, ranges=healthy), workers=2
     )
     save(calibration, tmp_path / "cal.npz")
-    result = run_cli(
-        "train.py",
-        "--train",
-        str(folder / "train.npz"),
-        "--val",
-        str(folder / "val.npz"),
-        "--calibration",
-        str(tmp_path / "cal.npz"),
-        "--out-dir",
-        str(tmp_path / "runs"),
-        "--epochs",
-        "20",
-    )
+    result = _train_on_saved(folder, tmp_path / "runs", "--calibration", str(tmp_path / "cal.npz"))
     assert result.returncode == 0, result.stderr
     model = load_checkpoint(tmp_path / "runs/default/model.pt")
     assert model.config_["calibration"] == str(tmp_path / "cal.npz")
