@@ -209,6 +209,8 @@ class Criteria:
     zeta_max : float
         Damping-ratio cap of physical poles (-); 0.5 because the car's body and
         wheel-hop modes have damping ratios of 0.21-0.31.
+    zeta_min : float
+        Damping-ratio floor of physical poles (-): 0 accepts any decaying pole.
     mac_weight : float
         Weight ``w`` of the shape term in the clustering distance (-). 0 clusters
         on frequency alone: the shapes of near-degenerate pairs rotate freely, and
@@ -226,6 +228,7 @@ class Criteria:
     tol_zeta: float = 0.5
     mac_min: float = 0.5
     zeta_max: float = 0.5
+    zeta_min: float = 0.0
     mac_weight: float = 0.0
     cluster_distance: float = 0.015
     min_support: float = 0.3
@@ -422,7 +425,7 @@ WHEEL = Band(
     lag_offset_s=0.0,
     orders=tuple(range(8, 61, 4)),
     n_modes=4,
-    criteria=Criteria(min_support=0.2),
+    criteria=Criteria(min_support=0.2, zeta_min=0.1),
     grouping="wheel",
     space="wheel",
 )
@@ -443,6 +446,15 @@ wheel's mode, split from its partner, is supported by fewer orders than the
 healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation and 1 % noise,
 0.3 found the deflated wheel in 80 % of the drives, 0.2 in 90 %;
 ``benchmarks/wheel_detection.py --seeds 60 --speeds 40 --noise 0.01 --deflations 40``).
+Poles damped less than ``zeta_min = 0.1`` are not physical here: the car's wheel
+hops are damped 0.24-0.28 (more when a tyre deflates), while a narrow feature
+of one drive's road input makes a lightly damped pole that output-only SSI
+cannot tell from a mode (zeta 0.04 at 19.3 Hz, stable over 10 orders, in two of
+the 20 healthy drives of the default study, where it was labelled ``wheel_fl``;
+it stays with the sensor noise off). The
+floor removed those outliers (the study's ``wheel_fl`` frequency std at 0 %
+from 2.6 to 0.25 Hz) and the modes it counted as found (front wheels 94 / 90 %
+of 100 drives instead of 95 / 91 %).
 """
 
 ROLL = replace(

@@ -5,9 +5,10 @@ go through three steps:
 
 1. **Physical filter**: one pole per complex-conjugate pair is kept (``Im(mu) >
    0``; real eigenvalues of ``A`` have no conjugate and are dropped) if its
-   damping ratio lies in ``(0, zeta_max]`` and its frequency in the band's
-   selection window. ``zeta_max = 0.5`` (not the usual 0.15-0.2) because the
-   car's body modes have damping ratios 0.21-0.31.
+   damping ratio lies in ``(zeta_min, zeta_max]`` (``zeta_min`` is 0, 0.1 for the
+   wheel band) and its frequency in the band's selection window.
+   ``zeta_max = 0.5`` (not the usual 0.15-0.2) because the car's body modes have
+   damping ratios 0.21-0.31.
 2. **Stability**: a pole is stable if a pole of the previous order agrees
    within the tolerances of :class:`Criteria` in frequency, damping ratio and
    MAC.
@@ -475,7 +476,10 @@ def stabilize(
     criteria = criteria or band.criteria
     order, index, f_hz, zeta, shapes = _pole_table(ssi)
     physical = (
-        (zeta > 0) & (zeta <= criteria.zeta_max) & (f_hz >= band.f_lo_hz) & (f_hz <= band.f_hi_hz)
+        (zeta > criteria.zeta_min)
+        & (zeta <= criteria.zeta_max)
+        & (f_hz >= band.f_lo_hz)
+        & (f_hz <= band.f_hi_hz)
     )
     stable = _stable_flags(order, f_hz, zeta, shapes, physical, criteria)
     min_orders = max(2, int(np.ceil(criteria.min_support * len(ssi.models))))

@@ -444,3 +444,21 @@ def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> No
     assert ROLL.lag_offset_s > 0 and len(with_offset) >= 9
     assert np.median(with_offset) < 0.2
     assert np.median(with_offset) < 0.7 * np.median(without)
+
+
+def test_wheel_band_rejects_a_lightly_damped_road_feature() -> None:
+    # Drive 2 of the default study has a pole at 19.3 Hz with zeta 0.04, stable over
+    # 10 model orders (a feature of its road input, there without sensor noise too);
+    # before the wheel band's damping floor (zeta_min 0.1) it was labelled wheel_fl.
+    from features.analysis import analyse
+    from features.study import drive_seed
+
+    acc = simulate_drive(presets.paper(), duration_s=120.0, noise=0.01, seed=drive_seed(0, 2)).acc
+    analysis = analyse(acc, 200.0)
+    (wheel,) = [b for b in analysis.identification.bands if b.band.name == "wheel"]
+    st = wheel.stabilization
+    light = (st.f_hz > 18.5) & (st.f_hz < 20.0) & (st.zeta > 0.0) & (st.zeta < 0.1)
+    assert light.sum() >= 5
+    assert not st.physical[light].any()
+    hops = [m.f_hz for m in analysis.modes if m.label is not None and m.label.startswith("wheel")]
+    assert len(hops) == 4 and max(hops) < 13.0
