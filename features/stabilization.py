@@ -366,7 +366,9 @@ others and stays with its own. On 100 drives of 120 s (``benchmarks/ssi_accuracy
 this, with :data:`MAX_WHEEL_ROLL_SHARE`, found the front wheels' modes in 95 / 91 %
 of the drives instead of 86 / 72 % (95 / 93 % instead of 70 / 73 % on the held-out
 seeds 100-199), and a deflated wheel (``benchmarks/wheel_detection.py --seeds 60``)
-in 93 / 91 % of 60 s drives at 20 / 40 % deflation instead of 81 / 81 %.
+in 93 / 91 % of 60 s drives at 20 / 40 % deflation instead of 81 / 81 % (before
+the wheel band's damping floor, :data:`features.preprocess.WHEEL`, which took
+these to 94 / 90 %, 93 / 91 % and 91 / 90 %).
 """
 
 MAX_WHEEL_ROLL_SHARE = 0.8
