@@ -1,0 +1,69 @@
+"""False-alarm rate of a trained model on fresh healthy drives, with a 95 % interval.
+
+A test split of 1,000 drives holds about 180 healthy ones, too few to tell a
+false-alarm rate of 1 % from one of 2 % (at 1 %, 4 or more of 181 alarm in 11 %
+of such splits). This draws ``--episodes`` healthy drives (master seed 3500,
+which no split of ``train.py`` or ``evaluate.py`` uses) with the windows and the
+randomisation of the model's training data, counts the drives the model raises
+an alarm on, and gives Wilson's 95 % interval of the rate. The baseline is the
+target: at most 2 % false alarms.
+
+    python benchmarks/false_alarms.py --model runs/default/model.pt [--episodes 2000]
+        [--seed 3500] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+
+import numpy as np
+from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
+
+from generator.dataset import DatasetConfig, generate
+from generator.scenario import ScenarioRanges, ranges_from_dict
+from models.checkpoint import load_checkpoint
+
+TARGET = 0.02
+"""Largest false-alarm rate allowed (issue 5) (-)."""
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial rate ``k / n`` (-)."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", required=True)
+    parser.add_argument("--episodes", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=3500)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+    model = load_checkpoint(args.model)
+    trained = model.config_.get("train_meta", {})
+    base = ranges_from_dict(trained["ranges"]) if "ranges" in trained else ScenarioRanges()
+    config = DatasetConfig(
+        episodes=args.episodes,
+        seed=args.seed,
+        duration_s=float(model.config_.get("duration_s", 60.0)),
+        fs_hz=float(model.config_.get("fs", 200.0)),
+        ranges=dataclasses.replace(base, healthy_share=1.0),
+    )
+    features = generate(config, workers=args.workers)["features"]
+    alarms = int(np.sum(model.predict(features) > 0))
+    low, high = wilson_interval(alarms, args.episodes)
+    print(f"{args.model}: {args.episodes} healthy drives (master seed {args.seed})")
+    print(
+        f"false alarms: {alarms} ({100 * alarms / args.episodes:.2f} %), 95 % interval "
+        f"{100 * low:.2f}-{100 * high:.2f} %; target at most {100 * TARGET:.0f} %"
+    )
+
+
+if __name__ == "__main__":
+    main()
