@@ -33,15 +33,17 @@ Architecture and choices
 - Decision: a fault is declared when ``1 - p(none)`` exceeds a threshold set on
   healthy drives the network was not trained on so that ``false_alarm_budget``
   (1 %) of them raise an alarm: :meth:`fit` sets it on the validation split's,
-  :meth:`calibrate` on any others (``train.py`` adds 1,000 healthy calibration
+  :meth:`calibrate` on any others (``train.py`` adds 3,000 healthy calibration
   drives to the validation split's 200). The target is at most 2 % false alarms
   (the issue's, and the industry's position: false alarms erode trust in a
-  warning lamp); the budget is half of it because a quantile from about 200
-  healthy drives spreads by +-1 point at 2 %: a 2 % budget met the target on one
-  training run (1.1 % on the test split) and missed it on the next (2.2 %, 4 of
-  181 healthy drives), and so did a 1 % budget set on the validation split alone
-  once the wheel grouping changed (2.8 % on the test split, 5 of 181; the same
-  network with the threshold from 1,205 healthy drives: 1.1 %).
+  warning lamp); the budget is half of it because the rate a quantile gives on
+  other drives scatters: from about 200 healthy drives by +-1 point at 2 %
+  (a 2 % budget met the target on one training run, 1.1 % on the test split,
+  and missed it on the next, 2.2 %, 4 of 181 healthy drives; a 1 % budget on
+  the validation split alone gave one network 2.8 % on the test split), and
+  from 1,205 still visibly (a threshold that let 1.1 % of its 1,000 calibration
+  drives alarm let 2.0 % of 2,000 fresh ones, ``benchmarks/false_alarms.py``;
+  from 3,205 drives the same network had 1.4 %).
   ``false_alarm_budget=None`` restores the most-probable-class rule (more
   detections, about 5 % false alarms).
 - Training: AdamW, mini-batches, early stopping on the validation loss with

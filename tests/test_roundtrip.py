@@ -1,8 +1,8 @@
 """The round trip the README shows: default training, a simulated CSV, a diagnosis.
 
-This trains with ``python train.py``'s built-in defaults (8,000 training and
-1,000 validation drives, about 4 minutes on 2 cores), so it is the slowest test;
-it is what issue 6 asks:
+This trains with ``python train.py``'s built-in defaults (8,000 training, 1,000
+validation and 3,000 healthy calibration drives, about 4 minutes on 2 cores), so
+it is the slowest test; it is what issue 6 asks:
 a drive written by ``python -m generator simulate --deflate rl=35`` is
 predicted as rl with a deflation within 10 percentage points.
 """
