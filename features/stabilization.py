@@ -385,7 +385,7 @@ anti-phase, the healthy rear modes came out closest (1.8 % median error), but
 the identified shapes of deflated wheels, which mix with the anti-phase hops,
 were excluded too often (a 40 % deflation found in 84 % of 60 s drives instead
 of 90 %, ``benchmarks/wheel_detection.py --seeds 60``); without a limit the
-deflated wheels were found in 93 %, but the healthy rear modes were 3-5 % low.
+deflated wheels were found in 93 %, but the healthy rear modes were 2.6-5.0 % off.
 The roll-dominated poles stay in the diagram, unselected.
 """
 
