@@ -91,6 +91,34 @@ def evaluate_on(model: object, data: Dataset) -> dict:
     )
 
 
+def check_disjoint_and_alike(splits: dict[str, Dataset]) -> None:
+    """No episode in two splits, and every split cut into the training data's windows.
+
+    ``splits`` maps a description ("training data" first) to its dataset.
+
+    Raises
+    ------
+    UsageError
+        Naming the file and the problem.
+    """
+    for (name, first), (_, other) in itertools.combinations(splits.items(), 2):
+        seeds = [d.arrays.get("episode_seed", np.empty(0, np.uint64)) for d in (first, other)]
+        if shared := np.intersect1d(*seeds).size:
+            raise UsageError(
+                f"{other.path}: {shared} of its episodes are also in the {name} {first.path}: "
+                "make the splits with different --seed"
+            )
+    train, *others = splits.values()
+    window = (train.meta["config"]["duration_s"], train.meta["config"]["fs_hz"])
+    for data in others:
+        if (data.meta["config"]["duration_s"], data.meta["config"]["fs_hz"]) != window:
+            raise UsageError(
+                f"{data.path}: its windows ({data.meta['config']['duration_s']:g} s at "
+                f"{data.meta['config']['fs_hz']:g} Hz) differ from the training data's "
+                f"({window[0]:g} s at {window[1]:g} Hz)"
+            )
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--train", help="training dataset (.npz); default: generated and cached")
@@ -176,23 +204,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{train.path}: {healthy} healthy drives; the baseline's references need at "
             f"least {MIN_HEALTHY_TRAIN}"
         )
-    for (name, first), (_, other) in itertools.combinations(splits.items(), 2):
-        seeds = [d.arrays.get("episode_seed", np.empty(0, np.uint64)) for d in (first, other)]
-        if shared := np.intersect1d(*seeds).size:
-            raise UsageError(
-                f"{other.path}: {shared} of its episodes are also in the {name} {first.path}: "
-                "make the splits with different --seed"
-            )
-    for data in list(splits.values())[1:]:
-        if (data.meta["config"]["fs_hz"], data.meta["config"]["duration_s"]) != (
-            args.fs,
-            args.duration_s,
-        ):
-            raise UsageError(
-                f"{data.path}: its windows ({data.meta['config']['duration_s']:g} s at "
-                f"{data.meta['config']['fs_hz']:g} Hz) differ from the training data's "
-                f"({args.duration_s:g} s at {args.fs:g} Hz)"
-            )
+    check_disjoint_and_alike(splits)
 
     # 2. The network, with early stopping on the validation loss, and its alarm threshold
     #    from the healthy drives it was not trained on.
