@@ -381,3 +381,7 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
     assert_one_line_error(no_healthy, "faulty.npz: no healthy drive to set the alarm threshold")
     reused = cli("train.py", "--train", same, "--val", val, "--calibration", same)
     assert_one_line_error(reused, "also in the training data")
+    longer = generate(DatasetConfig(episodes=2, seed=77, duration_s=60.0), workers=1)
+    save(longer, tmp_path / "longer.npz")
+    other_windows = cli("train.py", "--train", same, "--val", str(tmp_path / "longer.npz"))
+    assert_one_line_error(other_windows, "longer.npz: its windows (60 s at 200 Hz) differ")
