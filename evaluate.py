@@ -200,12 +200,16 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
                 "made by other generator/features code than the model's training data: "
                 "retrain, or score data of the training code, for comparable scores",
             )
-        for split, role in (("val", "validation"), ("calibration", "alarm-threshold")):
+        roles = {
+            "val": "validation drives (early stopping, alarm threshold)",
+            "calibration": "calibration drives (alarm threshold)",
+        }
+        for split, role in roles.items():
             if shared := shared_episodes(model.config_, data, split):
                 warn(
                     data.path,
-                    f"{shared} of its {len(data)} episodes are the model's {role} drives "
-                    "(early stopping, alarm threshold): its scores are optimistic",
+                    f"{shared} of its {len(data)} episodes are the model's {role}: "
+                    "its scores are optimistic",
                 )
         m, _, m_defl = score(model, data)
         b, _, b_defl = score(baseline, data)

@@ -220,8 +220,9 @@ def main(argv: list[str] | None = None) -> int:
         model.fit(train.features, targets(train), val.features, targets(val), progress=progress)
 
     if calibration is not None:
-        healthy = [d.features[d.arrays["label"] == 0] for d in (val, calibration)]
-        model.calibrate(np.concatenate(healthy))
+        model.calibrate(
+            np.concatenate([d.features[d.arrays["label"] == 0] for d in (val, calibration)])
+        )
 
     # 3. The baseline, on the same training data.
     baseline = ThresholdBaseline().fit(train.features, targets(train))
