@@ -168,12 +168,13 @@ def _identify_band(
 ) -> BandIdentification:
     maps = output_maps(band.space, geometry) if y.shape[1] == 4 else None
     ssi: SsiResult = run_ssi(
-        y if maps is None else y @ maps[0].T,
+        y,
         band.fs_hz,
         method,
         band.block_rows(),
         band.orders,
         band.lag_offset() if method == "cov" else 0,
+        outputs=None if maps is None else maps[0],
     )
     if maps is not None:
         ssi = map_outputs(ssi, maps[1])

@@ -70,6 +70,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from fractions import Fraction
+from functools import lru_cache
 
 import numpy as np
 from scipy.signal import butter, firwin, kaiserord, resample_poly, sosfilt
@@ -554,6 +555,18 @@ def anti_alias_fir(fs_in_hz: float, band: Band) -> np.ndarray:
     return firwin(numtaps, cutoff, window=("kaiser", beta), fs=fs_work)
 
 
+@lru_cache(maxsize=32)
+def _filters(fs_hz: float, band: Band) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The band's anti-alias taps and high-pass sections (None where not needed), designed once."""
+    fir = None if resampling_ratio(fs_hz, band.fs_hz) == (1, 1) else anti_alias_fir(fs_hz, band)
+    sos = None
+    if band.highpass_hz is not None:
+        sos = butter(
+            HIGHPASS_ORDER, band.highpass_hz, btype="highpass", fs=band.fs_hz, output="sos"
+        )
+    return fir, sos
+
+
 def band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
     """Band-limit and resample a detrended record for one band.
 
@@ -583,12 +596,10 @@ def band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
             "or drop that band"
         )
     up, down = resampling_ratio(fs_hz, band.fs_hz)
+    fir, sos = _filters(fs_hz, band)
     y = acc
     if (up, down) != (1, 1):
-        y = resample_poly(acc, up, down, axis=0, window=anti_alias_fir(fs_hz, band))
-    if band.highpass_hz is not None:
-        sos = butter(
-            HIGHPASS_ORDER, band.highpass_hz, btype="highpass", fs=band.fs_hz, output="sos"
-        )
+        y = resample_poly(acc, up, down, axis=0, window=fir)
+    if sos is not None:
         y = sosfilt(sos, y, axis=0)
     return y - y.mean(axis=0)
