@@ -342,7 +342,7 @@ def simulate_drives(
     f = np.fft.rfftfreq(n, 1.0 / sensors.fs_hz)
     h = transfer_function(state_space(params, outputs=names, inputs="road_disp"), f)
     # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
-    g = np.stack([np.sum(h * weights[:, None, :, i], axis=2).T for i in range(2)])  # (2, p, nf)
+    g = np.matmul(h, weights).transpose(2, 1, 0)  # (2, p, nf)
     gain = np.asarray(sensors.gain)[:, None]
     drives = []
     for first in range(0, n_drives, _CHUNK):
