@@ -77,6 +77,7 @@ AXLE_BAND = replace(
     criteria=Criteria(cluster_distance=0.05),
     grouping="cluster",
     space="corner",
+    decouple_axles=False,
 )
 """Settings of the single-channel SSI of an axle force: the wheel band's pre-processing,
 window and 24 block rows, orders 2-22 (a single channel allows ``(i - 1)`` states), one

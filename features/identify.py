@@ -23,11 +23,20 @@ from features.preprocess import (
     Band,
     BodyGeometry,
     Criteria,
+    axle_decoupled,
     band_signal,
     output_maps,
     remove_trend,
 )
-from features.ssi import METHODS, MIN_COLUMNS_PER_ROW, SsiResult, map_outputs, run_ssi
+from features.ssi import (
+    METHODS,
+    MIN_COLUMNS_PER_ROW,
+    SsiResult,
+    map_outputs,
+    output_correlations,
+    run_ssi,
+    ssi_cov_from_correlations,
+)
 from features.stabilization import Mode, Stabilization, stabilize
 
 
@@ -166,16 +175,22 @@ def _identify_band(
     criteria: Criteria | None,
     geometry: BodyGeometry,
 ) -> BandIdentification:
-    maps = output_maps(band.space, geometry) if y.shape[1] == 4 else None
-    ssi: SsiResult = run_ssi(
-        y,
-        band.fs_hz,
-        method,
-        band.block_rows(),
-        band.orders,
-        band.lag_offset() if method == "cov" else 0,
-        outputs=None if maps is None else maps[0],
-    )
+    corners = y.shape[1] == 4
+    maps = output_maps(band.space, geometry) if corners else None
+    i = band.block_rows()
+    if method == "cov":
+        # One correlation of the corner channels, mapped to the band's outputs (the
+        # same numbers as the outputs' own correlations; for three outputs of four
+        # channels 2.5x faster: OpenBLAS multiplies 4 x m by m x 4 matrices much
+        # faster than 3 x m by m x 3).
+        r = output_correlations(y, band.lag_offset() + 2 * i)
+        if band.decouple_axles and corners:
+            r = axle_decoupled(r, geometry)
+        if maps is not None:
+            r = maps[0] @ r @ maps[0].T
+        ssi = ssi_cov_from_correlations(r, band.fs_hz, i, band.orders, band.lag_offset())
+    else:
+        ssi = run_ssi(y if maps is None else y @ maps[0].T, band.fs_hz, method, i, band.orders)
     if maps is not None:
         ssi = map_outputs(ssi, maps[1])
     return BandIdentification(

@@ -262,6 +262,41 @@ def output_maps(space: str, geometry: BodyGeometry) -> tuple[np.ndarray, np.ndar
     return None if half is None else (np.linalg.pinv(half), half)
 
 
+def axle_decoupled(r: np.ndarray, geometry: BodyGeometry) -> np.ndarray:
+    """Corner correlations without the cross-correlations of the two axle forces.
+
+    In axle coordinates (:meth:`BodyGeometry.to_axle_space`: ``F_front``,
+    ``F_rear``, ``M_roll / h``) each axle force is driven by its own axle's
+    wheels only, so under the independent white inputs SSI assumes the two
+    would be uncorrelated but for the weak coupling through the body. On a road
+    they are not: the rear wheels ride the front wheels' road ``wheelbase /
+    speed`` later, and ``E[F_rear(t + k) F_front(t)]`` holds that delayed copy,
+    a term that is no free decay. Setting the two cross-correlations to zero at
+    every lag leaves the correlations of a car whose axles see independent
+    roads. The roll moment keeps both axles' anti-phase hops (a rigid body has
+    no fourth coordinate to part them).
+
+    Parameters
+    ----------
+    r : ndarray, shape (k, 4, 4)
+        Output correlations of the corner channels fl, fr, rl, rr.
+    geometry : BodyGeometry
+        Body inertia and geometry.
+
+    Returns
+    -------
+    ndarray, shape (k, 4, 4)
+        The correlations mapped to axle coordinates, decoupled and mapped back;
+        the warp pattern, which no rigid-body motion makes, drops out.
+    """
+    to_axles = geometry.to_axle_space()
+    forces = to_axles @ r @ to_axles.T
+    forces[:, 0, 1] = 0.0
+    forces[:, 1, 0] = 0.0
+    back = np.linalg.pinv(to_axles)
+    return back @ forces @ back.T
+
+
 @dataclass(frozen=True)
 class Band:
     """A frequency band identified on its own, with its pre-processing and SSI settings.
@@ -316,6 +351,11 @@ class Band:
     patterns : tuple of str
         Rigid-body patterns (``"heave"``, ``"pitch"``, ``"roll"``) a
         ``grouping="rigid_body"`` band looks for.
+    decouple_axles : bool
+        Remove the cross-correlations of the front and the rear axle forces from
+        the corner correlations before SSI-cov (:func:`axle_decoupled`; four
+        corner channels only). SSI-data works on the record itself and
+        identifies it as it is.
     """
 
     name: str
@@ -332,6 +372,7 @@ class Band:
     grouping: str = "cluster"
     space: str = "corner"
     patterns: tuple[str, ...] = RIGID_BODY_PATTERN_NAMES
+    decouple_axles: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
@@ -429,6 +470,7 @@ WHEEL = Band(
     criteria=Criteria(min_support=0.2, zeta_min=0.1),
     grouping="wheel",
     space="wheel",
+    decouple_axles=True,
 )
 """Wheel-hop modes of a passenger car, 6-20 Hz.
 

@@ -131,47 +131,41 @@ class SsiResult:
         return tuple(m.order for m in self.models)
 
 
-def _check_input(
-    y: np.ndarray, rows_needed: int, max_order: int, block_rows: int, n_outputs: int | None = None
-) -> np.ndarray:
-    """``y`` as floats, checked for finite samples, its length and the model order.
-
-    ``n_outputs`` is the number of identified outputs when they are a map of ``y``'s
-    channels (default: ``y``'s channel count).
-    """
+def _check_input(y: np.ndarray, rows_needed: int, max_order: int, block_rows: int) -> np.ndarray:
     y = np.asarray(y, dtype=float)
     if y.ndim != 2 or y.shape[1] < 1:
         raise IdentificationError(f"expected data of shape (n_samples, n_channels), got {y.shape}")
     if not np.all(np.isfinite(y)):
         raise IdentificationError("the data contain NaN or infinite samples: clean or cut them")
     n, n_ch = y.shape
-    n_out = n_ch if n_outputs is None else n_outputs
-    needed = rows_needed + MIN_COLUMNS_PER_ROW * 2 * block_rows * n_out
+    needed = rows_needed + MIN_COLUMNS_PER_ROW * 2 * block_rows * n_ch
     if n < needed:
         raise IdentificationError(
-            f"{n} samples are too few for {block_rows} block rows of {n_out} outputs "
+            f"{n} samples are too few for {block_rows} block rows of {n_ch} channels "
             f"(need at least {needed}): use a longer record or fewer block rows"
         )
-    if max_order > (block_rows - 1) * n_out:
-        raise IdentificationError(
-            f"model order {max_order} exceeds (block_rows - 1) * outputs = "
-            f"{(block_rows - 1) * n_out}: use more block rows or lower orders"
-        )
+    _check_orders(max_order, block_rows, n_ch)
     return y
+
+
+def _check_orders(max_order: int, block_rows: int, n_ch: int) -> None:
+    if max_order > (block_rows - 1) * n_ch:
+        raise IdentificationError(
+            f"model order {max_order} exceeds (block_rows - 1) * channels = "
+            f"{(block_rows - 1) * n_ch}: use more block rows or lower orders"
+        )
 
 
 def _default_orders(block_rows: int, n_ch: int) -> tuple[int, ...]:
     return tuple(range(2, (block_rows - 1) * n_ch + 1, 2))
 
 
-def _orders_for(
-    y: np.ndarray, block_rows: int, orders: Sequence[int] | None, n_outputs: int | None = None
-) -> tuple[int, ...]:
-    """The requested model orders, or the default ones for the number of outputs."""
+def _orders_for(y: np.ndarray, block_rows: int, orders: Sequence[int] | None) -> tuple[int, ...]:
+    """The requested model orders, or the default ones for ``y``'s channel count."""
     if orders is not None:
         return tuple(orders)
     n_ch = np.shape(y)[1] if np.ndim(y) == 2 else 0
-    return _default_orders(block_rows, max(n_ch if n_outputs is None else n_outputs, 1))
+    return _default_orders(block_rows, max(n_ch, 1))
 
 
 def output_correlations(y: np.ndarray, max_lag: int) -> np.ndarray:
@@ -256,7 +250,6 @@ def ssi_cov(
     block_rows: int,
     orders: Sequence[int] | None = None,
     lag_offset: int = 0,
-    outputs: np.ndarray | None = None,
 ) -> SsiResult:
     """Covariance-driven SSI for a range of model orders.
 
@@ -277,12 +270,6 @@ def ssi_cov(
     lag_offset : int
         ``k0``, lags skipped before the Toeplitz matrix (samples), e.g. to step over
         the wheelbase delay of the road input.
-    outputs : ndarray, shape (l', l), optional
-        Identify the outputs ``y @ outputs.T`` (``l'`` of them; orders up to
-        ``(i - 1) l'``) instead of ``y``. Their correlations ``outputs R_k outputs^T``
-        are mapped from ``y``'s: the same numbers, and for three outputs of four
-        channels 2.5 times faster (OpenBLAS multiplies ``4 x m`` by ``m x 4``
-        matrices much faster than ``3 x m`` by ``m x 3``).
 
     Returns
     -------
@@ -293,14 +280,12 @@ def ssi_cov(
     IdentificationError
         For NaN/inf samples, too short records or orders above ``(i - 1) l``.
     """
-    n_out = None if outputs is None else outputs.shape[0]
-    orders = _orders_for(y, block_rows, orders, n_out)
+    orders = _orders_for(y, block_rows, orders)
     max_lag = lag_offset + 2 * block_rows
-    y = _check_input(y, max_lag, max(orders), block_rows, n_out)
-    r = output_correlations(y, max_lag)
-    if outputs is not None:
-        r = outputs @ r @ outputs.T
-    return ssi_cov_from_correlations(r, fs_hz, block_rows, orders, lag_offset)
+    y = _check_input(y, max_lag, max(orders), block_rows)
+    return ssi_cov_from_correlations(
+        output_correlations(y, max_lag), fs_hz, block_rows, orders, lag_offset
+    )
 
 
 def ssi_cov_from_correlations(
@@ -322,8 +307,19 @@ def ssi_cov_from_correlations(
     Returns
     -------
     SsiResult
+
+    Raises
+    ------
+    IdentificationError
+        For fewer than ``k0 + 2 i`` lags or orders above ``(i - 1) l``.
     """
     n_ch = r.shape[1]
+    if r.shape[0] < lag_offset + 2 * block_rows:
+        raise IdentificationError(
+            f"{r.shape[0]} correlation lags are too few for {block_rows} block rows "
+            f"after {lag_offset} skipped lags (need {lag_offset + 2 * block_rows})"
+        )
+    _check_orders(max(orders), block_rows, n_ch)
     u, s, vt = svd(block_toeplitz(r, block_rows, lag_offset), lapack_driver="gesdd")
     n_max = max(orders)
     q_up, r_up = qr(u[:-n_ch, :n_max], mode="economic")
@@ -427,13 +423,10 @@ def run_ssi(
     block_rows: int,
     orders: Sequence[int] | None = None,
     lag_offset: int = 0,
-    outputs: np.ndarray | None = None,
 ) -> SsiResult:
     """Dispatch to :func:`ssi_cov` (``method="cov"``) or :func:`ssi_data` (``"data"``).
 
-    ``lag_offset`` applies to SSI-cov only and must be 0 for SSI-data. With
-    ``outputs`` (shape ``(l', l)``) the outputs ``y @ outputs.T`` are identified
-    (see :func:`ssi_cov`).
+    ``lag_offset`` applies to SSI-cov only and must be 0 for SSI-data.
 
     Raises
     ------
@@ -441,11 +434,11 @@ def run_ssi(
         For an unknown method, a lag offset with SSI-data, or bad data.
     """
     if method == "cov":
-        return ssi_cov(y, fs_hz, block_rows, orders, lag_offset, outputs)
+        return ssi_cov(y, fs_hz, block_rows, orders, lag_offset)
     if method == "data":
         if lag_offset:
             raise IdentificationError("lag_offset is defined for SSI-cov only; use 0 with 'data'")
-        return ssi_data(y if outputs is None else y @ outputs.T, fs_hz, block_rows, orders)
+        return ssi_data(y, fs_hz, block_rows, orders)
     raise IdentificationError(f"unknown SSI method {method!r}: use one of {METHODS}")
 
 

@@ -362,31 +362,23 @@ A healthy axle's in-phase hop moves the body like both of its wheels at once
 (MAC 2/3 with each template), so its poles should count for both; assigned to
 their best-matching wheel alone, they went to one side or the other by noise,
 and one label lost the support. A hop localised on one wheel scores 1/9 on the
-others and stays with its own. On 100 drives of 120 s (``benchmarks/ssi_accuracy.py``)
-this, with :data:`MAX_WHEEL_ROLL_SHARE`, found the front wheels' modes in 95 / 91 %
-of the drives instead of 86 / 72 % (95 / 93 % instead of 70 / 73 % on the held-out
-seeds 100-199), and a deflated wheel (``benchmarks/wheel_detection.py --seeds 60``)
-in 93 / 91 % of 60 s drives at 20 / 40 % deflation instead of 81 / 81 % (before
-the wheel band's damping floor, :data:`features.preprocess.WHEEL`, which took
-these to 94 / 90 %, 93 / 91 % and 91 / 90 %).
-"""
+others and stays with its own; a roll-dominated pole, which either axle's
+anti-phase hop makes, scores about 1/3 on all four and counts for all of them.
+On 100 drives of 120 s (``benchmarks/ssi_accuracy.py``, before the wheel band's
+axle decoupling) this found the front wheels' modes in 95 / 91 % of the drives
+instead of 86 / 72 %.
 
-MAX_WHEEL_ROLL_SHARE = 0.8
-"""Largest share of the roll coordinate in a wheel-band pole's wheel-space shape for
-the pole to count for any wheel (-).
-
-The anti-phase hops of the front and of the rear axle both roll the body, in the
-same pattern, so a roll-dominated pole does not say which axle it belongs to (it
-scores about 1/3 on all four templates); counted for the rear wheels, the
-front's anti-phase poles pulled their modes several percent low. A hop
-localised on one wheel has a roll share of 1/3, an in-phase one none, a pure
-anti-phase one 1. The limit is tuned: at 2/3, half-way between localised and
-anti-phase, the healthy rear modes came out closest (1.8 % median error), but
-the identified shapes of deflated wheels, which mix with the anti-phase hops,
-were excluded too often (a 40 % deflation found in 84 % of 60 s drives instead
-of 90 %, ``benchmarks/wheel_detection.py --seeds 60``); without a limit the
-deflated wheels were found in 93 %, but the healthy rear modes were 2.6-5.0 % off.
-The roll-dominated poles stay in the diagram, unselected.
+Until the wheel band's correlations were decoupled between the axles
+(:func:`features.preprocess.axle_decoupled`), roll-dominated poles had to be
+kept out (their wheel-space roll share above 0.8): counted for the rear wheels,
+the front's anti-phase poles pulled the rear modes several percent low. With
+the decoupling that limit no longer helped the healthy modes (on 100 drives of
+120 s, wheel_fl ... rr found in 97 / 96 / 100 / 100 % within 1.06 / 0.97 / 1.03 /
+0.90 %, against 97 / 95 / 100 / 100 % and 1.07 / 1.15 / 0.94 / 0.86 % with it),
+and it kept the identified shapes of deflated wheels, which mix with the
+anti-phase hops, out: a deflated wheel was found in 98 / 93 % of 60 s drives
+at 20 / 40 % deflation without it, 91 / 88 % with it
+(``benchmarks/wheel_detection.py --seeds 40 --speeds 40 --noise 0.01``).
 """
 
 
@@ -425,8 +417,7 @@ def _wheel_groups(
     ``2 zeta f`` of about 5 Hz, against 0.7-1.5 Hz between them), so they are
     told apart by shape: a pole counts for every wheel it matches within
     :data:`WHEEL_SCORE_RATIO` of its best :func:`wheel_scores` (both wheels of
-    an axle for its in-phase hop), unless its shape is roll-dominated
-    (:data:`MAX_WHEEL_ROLL_SHARE`), and each wheel's mode is the density mode of
+    an axle for its in-phase hop), and each wheel's mode is the density mode of
     :func:`_pattern_groups` within :data:`WHEEL_WINDOW`. The groups may share
     poles: the in-phase hop of a healthy axle, whose two wheels' modes coincide,
     gives both of them a mode (:func:`features.energy.own_fractions` counts a
@@ -435,11 +426,7 @@ def _wheel_groups(
     if candidates.size == 0:
         return []
     scores = wheel_scores(shapes[candidates], geometry)
-    ws = shapes[candidates] @ geometry.to_wheel_space().T  # heave, pitch, roll
-    roll_share = np.abs(ws[:, 2]) ** 2 / np.maximum(np.sum(np.abs(ws) ** 2, axis=1), 1e-300)
-    counts = (scores >= WHEEL_SCORE_RATIO * scores.max(axis=1, keepdims=True)) & (
-        roll_share <= MAX_WHEEL_ROLL_SHARE
-    )[:, None]
+    counts = scores >= WHEEL_SCORE_RATIO * scores.max(axis=1, keepdims=True)
     groups = []
     for wheel in range(4):
         dominant = np.where(counts[:, wheel], wheel, -1)

@@ -313,23 +313,6 @@ def test_map_outputs_keeps_poles_and_maps_correlations() -> None:
     np.testing.assert_allclose(mapped.r0, p @ result.r0 @ p.T, rtol=1e-12)
 
 
-@pytest.mark.parametrize("method", ["cov", "data"])
-def test_identifying_mapped_outputs_equals_identifying_the_mapped_record(method: str) -> None:
-    # ``outputs=W`` identifies ``y @ W.T``; SSI-cov maps y's correlations instead
-    # of the record. Both are the same numbers up to rounding (1e-9 relative on
-    # the poles; the record's correlations are O(1)).
-    from features.ssi import run_ssi
-
-    y = plain(chain_record())
-    w = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, -1.0]])
-    mapped = run_ssi(y, FS_HZ, method, 10, (4, 6), outputs=w)
-    direct = run_ssi(y @ w.T, FS_HZ, method, 10, (4, 6))
-    for a, b in zip(mapped.models, direct.models, strict=True):
-        np.testing.assert_allclose(a.mu, b.mu, rtol=1e-9)
-        np.testing.assert_allclose(np.abs(a.shapes), np.abs(b.shapes), rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(mapped.r0, direct.r0, rtol=1e-12)
-
-
 def test_wheel_band_finds_a_deflated_front_wheel_lowered() -> None:
     # 40 % deflation lowers the front-left hop pole by 14 % (10.705 -> 9.216 Hz).
     # On ten 60 s drives (seeds 1-10, road shared with the healthy drive) the
