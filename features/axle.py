@@ -16,9 +16,11 @@ the 0.15 s the wheel-hop correlations last). Every corner channel mixes front
 and rear responses, so its correlation function holds the rear response to the
 road the front wheels met ``tau`` earlier: a term that is not a free decay and
 that output-only SSI cannot fit (on 600 s drives at 90 km/h the corner-space
-wheel band loses the front wheel hop altogether). Each axle force sees one
+wheel band lost the front wheel hop altogether). Each axle force sees one
 axle only, driven by a white road velocity with no delayed copy, so its
-correlation function is the free decay SSI assumes, at every speed.
+correlation function is the free decay SSI assumes, at every speed. The
+same observation lets the wheel band remove the delayed term from its own
+correlations (:func:`features.preprocess.axle_decoupled`).
 
 Quantities, all from the wheel band's pre-processed signal (4-40 Hz):
 

@@ -58,12 +58,15 @@ poles of the system unchanged.
 Block rows and the wheelbase delay
 ----------------------------------
 The rear wheels see the front wheels' road ``tau = wheelbase / speed`` later
-(0.25 s at 40 km/h for the 2.8 m model). The output correlations at lags
-longer than ``tau`` have the exact modal form ``C A^(k-1) G`` of a
-white-noise-driven system; at shorter lags the delayed input adds a term that
-is not a free decay. The wheel band therefore uses only lags up to about
-``tau / 2`` (its correlations are gone by then anyway) and the body band may
-skip the first lags (``lag_offset_s``; see :class:`Band`).
+(0.25 s at 40 km/h, 0.11 s at 90 km/h for the 2.8 m model). The output
+correlations at lags longer than ``tau`` have the exact modal form
+``C A^(k-1) G`` of a white-noise-driven system; at shorter lags the delayed
+input adds a term that is not a free decay. In the wheel band that term lies in
+the cross-correlations of the front and the rear axle forces, which each see
+one axle's wheels only: the band sets them to zero before SSI
+(:func:`axle_decoupled`, ``decouple_axles``). The body modes move both axles
+at once; the body band may skip the first lags instead (``lag_offset_s``; see
+:class:`Band`).
 """
 
 from __future__ import annotations
@@ -483,7 +486,29 @@ steps of 4: two near-degenerate pairs need 8 states; the delayed rear input
 needs many more (with exact correlations the pairs converge from about order 30).
 
 Identified in wheel space (``space="wheel"``, :meth:`BodyGeometry.to_wheel_space`)
-and grouped by wheel (``grouping="wheel"``): see the module docstring. A wheel's
+and grouped by wheel (``grouping="wheel"``): see the module docstring.
+
+The axles are decoupled (``decouple_axles=True``, :func:`axle_decoupled`): the
+cross-correlations of the front and rear axle forces, which hold the rear
+wheels' delayed copy of the front road, are set to zero before SSI-cov. Without
+it the healthy front and rear hops (10.7 and 11.4 Hz, within each other's
+half-power bandwidth) mixed in the identified shapes, and in a third of the
+drives a rear label sat on poles at the front's frequency. On 100 drives of
+120 s (``benchmarks/ssi_accuracy.py``) wheel_fl ... rr went from found in 94 /
+90 / 100 / 100 % with median frequency errors of 1.1 / 1.4 / 2.8 / 2.1 % to 97 /
+96 / 100 / 100 % within 1.1 / 1.0 / 1.0 / 0.9 % (99 / 100 / 97 / 100 % within
+1.1 / 1.0 / 1.1 / 1.1 % on the held-out seeds 100-199); at 90 km/h, where the
+delay (0.11 s) lies inside the wheel hop's correlation time, from 25 / 25 /
+100 / 100 % within 8 / 10 / 11 / 11 % to 99-100 % within 1.0-1.3 %. A deflated
+wheel is found and lowered more often (``benchmarks/wheel_detection.py --seeds
+60 --speeds 40``, 60 s: found in 98 / 94 % of the drives at 20 / 40 %
+deflation, lowered below 0.95 x healthy in 53 / 76 %, against 91 / 90 % and 28 /
+67 %). The identified shapes of a healthy car's wheel modes match the model's
+wheel-localised ones less well (MAC 0.72 / 0.77 / 0.54 / 0.54 against 0.88 /
+0.84 / 0.67 / 0.60): the two hops of a healthy axle coincide, so any
+combination of them is a mode, and the model's basis is one choice of many.
+
+A wheel's
 mode needs poles from 20 % of the orders (``min_support=0.2``): a deflated
 wheel's mode, split from its partner, is supported by fewer orders than the
 healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation and 1 % noise,
@@ -491,13 +516,14 @@ healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation and 1 % noise,
 ``benchmarks/wheel_detection.py --seeds 60 --speeds 40 --noise 0.01 --deflations 40``).
 Poles damped less than ``zeta_min = 0.1`` are not physical here: the car's wheel
 hops are damped 0.24-0.28 (more when a tyre deflates), while a narrow feature
-of one drive's road input makes a lightly damped pole that output-only SSI
-cannot tell from a mode (zeta 0.04 at 19.3 Hz, stable over 10 orders, in two of
-the 20 healthy drives of the default study, where it was labelled ``wheel_fl``;
-it stays with the sensor noise off). The
-floor removed those outliers (the study's ``wheel_fl`` frequency std at 0 %
-from 2.6 to 0.25 Hz) and the modes it counted as found (front wheels 94 / 90 %
-of 100 drives instead of 95 / 91 %).
+of a road's input makes a lightly damped pole that output-only SSI cannot tell
+from a mode (before the axle decoupling, zeta 0.04 at 19.3 Hz, stable over 10
+orders, in two of the 20 healthy drives of the default study, where it was
+labelled ``wheel_fl``; ``tests/test_ssi.py`` adds such a feature to a drive).
+With the decoupling the floor costs 1-2 % of the front wheels' detections (found
+in 97 / 96 % of 100 drives of 120 s instead of 99 / 97 %) and brings the rear
+ones closer (at 120 s the rear right 0.90 % off instead of 1.02 %, at 60 s the
+rear pair 1.25 / 1.35 % instead of 1.38 / 1.39 %).
 """
 
 ROLL = replace(

@@ -16,13 +16,13 @@ def _blas_threads() -> set[int]:
 
 def test_analyse_uses_one_blas_thread_and_restores_the_setting(monkeypatch):
     seen = []
-    run_ssi = features.identify.run_ssi
+    ssi_cov = features.identify.ssi_cov_from_correlations
 
     def probe(*args, **kwargs):
         seen.append(_blas_threads())
-        return run_ssi(*args, **kwargs)
+        return ssi_cov(*args, **kwargs)
 
-    monkeypatch.setattr(features.identify, "run_ssi", probe)
+    monkeypatch.setattr(features.identify, "ssi_cov_from_correlations", probe)
     acc = simulate_drive(presets.paper(), duration_s=40.0, noise=0.01, seed=3).acc
     with threadpool_limits(2, user_api="blas"):
         analysis = analyse(acc, 200.0)

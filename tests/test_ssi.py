@@ -315,22 +315,24 @@ def test_map_outputs_keeps_poles_and_maps_correlations() -> None:
 
 def test_wheel_band_finds_a_deflated_front_wheel_lowered() -> None:
     # 40 % deflation lowers the front-left hop pole by 14 % (10.705 -> 9.216 Hz).
-    # On ten 60 s drives (seeds 1-10, road shared with the healthy drive) the
-    # deflated wheel must be found in at least 9 and its frequency lowered by
-    # more than 5 % in the median (measured: found in 10, median ratio 0.934;
-    # one drive is not lowered at all, so single drives are no test).
+    # On twenty 60 s drives (seeds 1-20, road shared with the healthy drive) the
+    # label must be found in both drives of at least 16 pairs and the deflated
+    # wheel's frequency lowered by more than 5 % in the median (measured: 17
+    # pairs, median ratio 0.942; the weakest case of benchmarks/wheel_detection.py,
+    # found in 87 % of deflated drives; two pairs are not lowered at all, so
+    # single drives are no test).
     from features.analysis import analyse
     from generator import presets, simulate_drive
 
     ratios = []
-    for seed in range(1, 11):
+    for seed in range(1, 21):
         healthy = analyse(simulate_drive(presets.paper(), duration_s=60.0, seed=seed).acc, 200.0)
         faulty_params = presets.paper().with_deflation(fl=40)
         faulty = analyse(simulate_drive(faulty_params, duration_s=60.0, seed=seed).acc, 200.0)
         ok, bad = healthy.by_label().get("wheel_fl"), faulty.by_label().get("wheel_fl")
         if ok is not None and bad is not None:
             ratios.append(bad.f_hz / ok.f_hz)
-    assert len(ratios) >= 9
+    assert len(ratios) >= 16
     assert np.median(ratios) < 0.95
 
 
@@ -446,19 +448,39 @@ def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> No
     assert np.median(with_offset) < 0.7 * np.median(without)
 
 
-def test_wheel_band_rejects_a_lightly_damped_road_feature() -> None:
-    # Drive 2 of the default study has a pole at 19.3 Hz with zeta 0.04, stable over
-    # 10 model orders (a feature of its road input, there without sensor noise too);
-    # before the wheel band's damping floor (zeta_min 0.1) it was labelled wheel_fl.
-    from features.analysis import analyse
-    from features.study import drive_seed
+def _with_resonance(acc: np.ndarray, f_hz: float, zeta: float, shape: np.ndarray) -> np.ndarray:
+    """``acc`` plus a narrow-band process (white noise through one resonance) in ``shape``."""
+    r = np.exp(-zeta * 2 * np.pi * f_hz / 200.0)
+    theta = 2 * np.pi * f_hz * np.sqrt(1 - zeta**2) / 200.0
+    x = lfilter(
+        [1.0],
+        [1.0, -2 * r * np.cos(theta), r**2],
+        np.random.default_rng(7).standard_normal(len(acc)),
+    )
+    return acc + np.outer(x / x.std() * 0.3 * acc.std(), shape)
 
-    acc = simulate_drive(presets.paper(), duration_s=120.0, noise=0.01, seed=drive_seed(0, 2)).acc
-    analysis = analyse(acc, 200.0)
-    (wheel,) = [b for b in analysis.identification.bands if b.band.name == "wheel"]
-    st = wheel.stabilization
-    light = (st.f_hz > 18.5) & (st.f_hz < 20.0) & (st.zeta > 0.0) & (st.zeta < 0.1)
-    assert light.sum() >= 5
-    assert not st.physical[light].any()
+
+@pytest.mark.parametrize("zeta_min, rejected", [(WHEEL.criteria.zeta_min, True), (0.0, False)])
+def test_wheel_band_rejects_a_lightly_damped_road_feature(zeta_min: float, rejected: bool) -> None:
+    # A narrow feature of a road's input makes a lightly damped pole that output-only
+    # SSI cannot tell from a mode (before the wheel band's damping floor, a pole at
+    # 19.3 Hz with zeta 0.04, stable over 10 orders, in one drive of the default
+    # study was labelled wheel_fl). Here such a process, in the front-left wheel's
+    # corner pattern at 30 % of the record's RMS, is added to a drive. SSI finds it
+    # at every order; with the floor (zeta_min 0.1) none of its poles is physical
+    # and the four wheel modes stay at the wheel hop (< 13 Hz); without the floor
+    # (the test's control) its poles count as physical.
+    from features.analysis import analyse
+
+    acc = simulate_drive(presets.paper(), duration_s=120.0, noise=0.01, seed=2).acc
+    acc = _with_resonance(acc, 19.3, 0.04, BodyGeometry().wheel_templates()[0])
+    criteria = dataclasses.replace(WHEEL.criteria, zeta_min=zeta_min)
+    analysis = analyse(
+        acc, 200.0, bands=(BODY, ROLL, dataclasses.replace(WHEEL, criteria=criteria))
+    )
+    st = analysis.identification.rigid_band().stabilization
+    light = (st.f_hz > 18.5) & (st.f_hz < 20.0) & (st.zeta < 0.1)
+    assert light.sum() >= 10
+    assert st.physical[light].any() is not rejected
     hops = [m.f_hz for m in analysis.modes if m.label is not None and m.label.startswith("wheel")]
     assert len(hops) == 4 and max(hops) < 13.0
