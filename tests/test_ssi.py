@@ -313,6 +313,45 @@ def test_map_outputs_keeps_poles_and_maps_correlations() -> None:
     np.testing.assert_allclose(mapped.r0, p @ result.r0 @ p.T, rtol=1e-12)
 
 
+def test_axle_decoupling_zeroes_only_the_front_rear_cross_correlations() -> None:
+    from features.preprocess import axle_decoupled
+
+    geometry = BodyGeometry()
+    r = np.random.default_rng(3).standard_normal((5, 4, 4))
+    x = geometry.to_axle_space()
+    before, after = x @ r @ x.T, x @ axle_decoupled(r, geometry) @ x.T
+    tol = 1e-12 * np.abs(before).max()  # forces are O(1e3) N per m/s^2: round-off
+    np.testing.assert_allclose(after[:, 0, 1], 0.0, atol=tol)
+    np.testing.assert_allclose(after[:, 1, 0], 0.0, atol=tol)
+    keep = ~np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]], dtype=bool)
+    np.testing.assert_allclose(after[:, keep], before[:, keep], atol=tol)
+    # What remains is rigid-body motion: nothing in the warp pattern.
+    np.testing.assert_allclose(axle_decoupled(r, geometry) @ geometry.warp(), 0.0, atol=1e-10)
+
+
+def test_axle_decoupling_puts_the_rear_wheel_hops_at_their_frequency() -> None:
+    # The rear wheels ride the front road 0.25 s later (40 km/h); without the
+    # decoupling their labels often sat on poles at the front pair's frequency,
+    # 6 % lower. On twelve 120 s drives (1 % noise) the rear labels' median
+    # frequency error against the model must be below 1 % with it and less than
+    # half of that without it (measured: 0.28 % against 1.5 %, all 24 found).
+    from features.analysis import analyse
+
+    ref = modes_by_label(presets.paper())
+    errors: dict[bool, list[float]] = {True: [], False: []}
+    for seed in range(12):
+        acc = simulate_drive(presets.paper(), duration_s=120.0, noise=0.01, seed=seed).acc
+        for decouple, found in errors.items():
+            wheel = dataclasses.replace(WHEEL, decouple_axles=decouple)
+            modes = analyse(acc, 200.0, bands=(BODY, ROLL, wheel)).by_label()
+            found.extend(
+                abs(modes[w].f_hz / ref[w].f_hz - 1) for w in ("wheel_rl", "wheel_rr") if w in modes
+            )
+    assert WHEEL.decouple_axles and len(errors[True]) >= 22
+    assert np.median(errors[True]) < 0.01
+    assert np.median(errors[True]) < 0.5 * np.median(errors[False])
+
+
 def test_wheel_band_finds_a_deflated_front_wheel_lowered() -> None:
     # 40 % deflation lowers the front-left hop pole by 14 % (10.705 -> 9.216 Hz).
     # On twenty 60 s drives (seeds 1-20, road shared with the healthy drive) the
