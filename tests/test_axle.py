@@ -53,10 +53,10 @@ def test_axle_forces_are_the_suspension_forces(f_hz):
 
 @pytest.mark.parametrize("speed_kmh", [40.0, 100.0])
 def test_axle_modes_track_the_wheel_hop_at_any_speed(speed_kmh):
-    # The corner-space wheel band loses the front wheel hop at speed; the axle
-    # forces do not. Five 60 s drives, 1 % noise: median within 2 % of the model's
-    # front and rear wheel-hop poles (single drives scatter by about 1.5 % front,
-    # 3 % rear).
+    # Corner-space SSI of the wheel band loses the front wheel hop at speed (the
+    # rear wheels' delayed road); the axle forces do not. Five 60 s drives, 1 %
+    # noise: median within 2 % of the model's front and rear wheel-hop poles
+    # (single drives scatter by about 1.5 % front, 3 % rear).
     ref = modes_by_label(presets.paper())
     front, rear = [], []
     for seed in range(5):
