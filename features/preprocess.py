@@ -499,7 +499,7 @@ drives a rear label sat on poles at the front's frequency. On 100 drives of
 96 / 100 / 100 % within 1.1 / 1.0 / 1.0 / 0.9 % (99 / 100 / 97 / 100 % within
 1.1 / 1.0 / 1.1 / 1.1 % on the held-out seeds 100-199); at 90 km/h, where the
 delay (0.11 s) lies inside the wheel hop's correlation time, from 25 / 25 /
-100 / 100 % within 8 / 10 / 11 / 11 % to 99-100 % within 1.0-1.3 %. A deflated
+100 / 100 % within 8 / 10 / 11 / 11 % to 96-100 % within 1.0-1.3 %. A deflated
 wheel is found and lowered more often (``benchmarks/wheel_detection.py --seeds
 60 --speeds 40``, 60 s: found in 98 / 94 % of the drives at 20 / 40 %
 deflation, lowered below 0.95 x healthy in 53 / 76 %, against 91 / 90 % and 28 /
