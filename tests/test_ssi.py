@@ -488,9 +488,11 @@ def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> No
 
 
 def _with_resonance(acc: np.ndarray, f_hz: float, zeta: float, shape: np.ndarray) -> np.ndarray:
-    """``acc`` plus a narrow-band process (white noise through one resonance) in ``shape``."""
-    r = np.exp(-zeta * 2 * np.pi * f_hz / 200.0)
-    theta = 2 * np.pi * f_hz * np.sqrt(1 - zeta**2) / 200.0
+    """``acc`` (at 200 Hz) plus a narrow-band process, white noise through one resonance
+    of ``f_hz`` and ``zeta``, in the corner pattern ``shape``."""
+    fs_hz = 200.0
+    r = np.exp(-zeta * 2 * np.pi * f_hz / fs_hz)
+    theta = 2 * np.pi * f_hz * np.sqrt(1 - zeta**2) / fs_hz
     x = lfilter(
         [1.0],
         [1.0, -2 * r * np.cos(theta), r**2],
@@ -520,6 +522,6 @@ def test_wheel_band_rejects_a_lightly_damped_road_feature(zeta_min: float, rejec
     st = analysis.identification.rigid_band().stabilization
     light = (st.f_hz > 18.5) & (st.f_hz < 20.0) & (st.zeta < 0.1)
     assert light.sum() >= 10
-    assert st.physical[light].any() is not rejected
+    assert bool(st.physical[light].any()) is not rejected
     hops = [m.f_hz for m in analysis.modes if m.label is not None and m.label.startswith("wheel")]
     assert len(hops) == 4 and max(hops) < 13.0
