@@ -67,6 +67,7 @@ UNSEEN_CARS = (10_000, 10_050)  # car ids never in train.py's pool
 # ------------------------------------------------------------------------------------------------
 
 PROG = "evaluate.py"
+ERRORS = (ParameterError, FeaturesError, OSError, ValueError)  # user-input errors: one line each
 FEATURE_GROUPS = {
     "body modes": ("bounce.", "pitch.", "roll."),
     "wheel-hop modes": ("wheel_",),
@@ -310,4 +311,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(PROG, main, None, (ParameterError, FeaturesError, OSError, ValueError)))
+    sys.exit(run_main(PROG, main, None, ERRORS))

@@ -59,6 +59,7 @@ NAME = "default"
 # ----------------------------------------------------------------------------------------------
 
 PROG = "train.py"
+ERRORS = (ParameterError, FeaturesError, OSError, ValueError)  # user-input errors: one line each
 
 
 def default_ranges(car_pool: tuple[int, int] = CAR_POOL) -> ScenarioRanges:
@@ -253,4 +254,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(PROG, main, None, (ParameterError, FeaturesError, OSError, ValueError)))
+    sys.exit(run_main(PROG, main, None, ERRORS))

@@ -24,6 +24,7 @@ from features.ssi import METHODS
 from features.stabilization import plot_stabilization
 
 PROG = "python -m features"
+ERRORS = (FeaturesError, OSError)  # user-input errors: one line each
 
 
 def _parser() -> ArgumentParser:
@@ -212,4 +213,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(PROG, main, None, (FeaturesError, OSError)))
+    sys.exit(run_main(PROG, main, None, ERRORS))

@@ -23,6 +23,7 @@ from generator.params import ParameterError, VehicleParams
 from generator.simulate import simulate_drive
 
 PROG = "python -m generator"
+ERRORS = (ParameterError, FeaturesError, OSError)  # user-input errors: one line each
 
 
 def _parser() -> ArgumentParser:
@@ -142,4 +143,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(PROG, main, None, (ParameterError, FeaturesError, OSError)))
+    sys.exit(run_main(PROG, main, None, ERRORS))

@@ -31,7 +31,9 @@ def scores(
     Returns
     -------
     dict
-        Plain JSON values (see the keys).
+        Plain JSON values (see the keys). ``macro_f1`` averages all five classes; one
+        that neither the truth nor the diagnosis holds counts 0 (scikit-learn's
+        convention, stated here rather than warned about on every small split).
     """
     label, predicted = np.asarray(label), np.asarray(predicted)
     healthy, faulty = label == 0, label > 0
@@ -55,7 +57,13 @@ def scores(
         "n": int(label.size),
         "accuracy": float(np.mean(predicted == label)),
         "macro_f1": float(
-            f1_score(label, predicted, average="macro", labels=range(len(FAULT_CLASSES)))
+            f1_score(
+                label,
+                predicted,
+                average="macro",
+                labels=range(len(FAULT_CLASSES)),
+                zero_division=0.0,
+            )
         ),
         "confusion_matrix": confusion_matrix(
             label, predicted, labels=range(len(FAULT_CLASSES))

@@ -1,12 +1,19 @@
 """Shared test helpers."""
 
+import contextlib
+import importlib
+import io
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from features.cli_support import run_main
+
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # train.py and evaluate.py, importable as modules
+    sys.path.insert(0, str(ROOT))
 
 
 def run_cli(
@@ -22,6 +29,32 @@ def run_cli(
     )
 
 
+def run_in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """What :func:`run_cli` returns, without starting an interpreter (3 s of imports each).
+
+    Runs the command line's ``run_main(PROG, main, argv, ERRORS)``, as its
+    ``__main__`` block does, from ``cwd`` (default the repository root), with stdout
+    and stderr captured; argparse's ``SystemExit`` gives the status. A bug's
+    exception propagates and fails the test. What only a real process shows (the
+    interpreter's exit status, Python's own warnings on stderr) is left to the tests
+    that use :func:`run_cli`, which cover every command line.
+    """
+    script = args[0] != "-m"
+    name, argv = (Path(args[0]).stem, args[1:]) if script else (f"{args[1]}.__main__", args[2:])
+    module = importlib.import_module(name)
+    out, err = io.StringIO(), io.StringIO()
+    with (
+        contextlib.chdir(cwd or ROOT),
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+    ):
+        try:
+            status = run_main(module.PROG, module.main, list(argv), module.ERRORS)
+        except SystemExit as exc:
+            status = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    return subprocess.CompletedProcess(list(args), status, out.getvalue(), err.getvalue())
+
+
 def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> None:
     """The CLI failed with a single stderr line naming ``fragments`` and no traceback."""
     assert result.returncode != 0
@@ -34,4 +67,5 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) 
 
 @pytest.fixture
 def cli():
-    return run_cli
+    """A command line run in this process (:func:`run_in_process`)."""
+    return run_in_process

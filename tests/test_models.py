@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -203,6 +204,15 @@ def test_metrics_bins_and_false_alarms():
     assert s["deflation_mae_pct"] == pytest.approx(1.0)
 
 
+def test_macro_f1_counts_a_class_absent_from_the_split_as_zero_without_warning():
+    label, predicted = np.array([0, 0, 1, 1]), np.array([0, 0, 1, 1])  # no fr, rl, rr
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = scores(label, np.array([0, 0, 20.0, 30.0]), predicted, np.zeros(4))
+    assert s["accuracy"] == 1.0
+    assert s["macro_f1"] == pytest.approx(2 / 5)
+
+
 def _train_on_saved(folder: Path, out_dir: Path, *options: str):
     """train.py for 20 epochs on ``folder``'s train.npz and val.npz."""
     from conftest import run_cli
@@ -327,7 +337,10 @@ def test_evaluate_warns_when_data_or_model_come_from_other_code(tiny_run, cli, t
     assert "old.pt: trained on features of other generator/features code" in result.stderr
 
 
-def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
+def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path, monkeypatch):
+    import evaluate
+    import train
+
     folder, _ = tiny_run
     model = str(folder / "runs/tiny/model.pt")
     assert_one_line_error(cli("evaluate.py", "--model", str(tmp_path / "none.pt")), "no such file")
@@ -348,21 +361,29 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path):
     scored_on_train = cli("evaluate.py", "--model", model, "--data", same)
     assert_one_line_error(scored_on_train, "train.npz: 150 of its 150 episodes are in the model's")
     assert_one_line_error(cli("train.py", "--epochs", "0"), "--epochs")
-    # Checked before any data are generated: these must fail at once.
-    assert_one_line_error(cli("train.py", "--name", "", timeout=60), "--name")
-    (tmp_path / "afile").write_text("x")
-    out_file = str(tmp_path / "afile")
-    assert_one_line_error(cli("train.py", "--out-dir", out_file, timeout=60), "--out-dir")
-    assert_one_line_error(cli("train.py", "--seed", "-1", timeout=60), "--seed")
-    # Output folders are checked before any work: the default report/ beside the
-    # model, and the dataset cache.
-    blocked = tmp_path / "blocked"
-    blocked.mkdir()
-    (blocked / "model.pt").write_bytes((folder / "runs/tiny/model.pt").read_bytes())
-    (blocked / "report").write_text("a file")
-    blocked_cli = cli("evaluate.py", "--model", str(blocked / "model.pt"), timeout=60)
-    assert_one_line_error(blocked_cli, "report: exists and is not a folder")
-    assert_one_line_error(cli("train.py", "--cache-dir", out_file, timeout=60), "--cache-dir")
+
+    # Checked before any data are generated: with the default splits made unmakeable,
+    # these must still fail on the argument.
+    def no_data(*_args, **_kwargs):
+        raise AssertionError("generated data before checking the arguments")
+
+    with monkeypatch.context() as m:
+        m.setattr(train, "default_split", no_data)
+        m.setattr(evaluate, "default_splits", no_data)
+        assert_one_line_error(cli("train.py", "--name", ""), "--name")
+        (tmp_path / "afile").write_text("x")
+        out_file = str(tmp_path / "afile")
+        assert_one_line_error(cli("train.py", "--out-dir", out_file), "--out-dir")
+        assert_one_line_error(cli("train.py", "--seed", "-1"), "--seed")
+        # Output folders are checked before any work: the default report/ beside the
+        # model, and the dataset cache.
+        blocked = tmp_path / "blocked"
+        blocked.mkdir()
+        (blocked / "model.pt").write_bytes((folder / "runs/tiny/model.pt").read_bytes())
+        (blocked / "report").write_text("a file")
+        blocked_cli = cli("evaluate.py", "--model", str(blocked / "model.pt"))
+        assert_one_line_error(blocked_cli, "report: exists and is not a folder")
+        assert_one_line_error(cli("train.py", "--cache-dir", out_file), "--cache-dir")
     few_healthy = generate(
         DatasetConfig(
             episodes=12, seed=5, duration_s=40.0, ranges=ScenarioRanges(healthy_share=0.0)
