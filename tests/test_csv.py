@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import assert_one_line_error, run_cli
+from conftest import assert_one_line_error, run_cli, run_in_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -41,7 +41,9 @@ def clean(tmp_path_factory):
 
 
 def _predict(model_path, *files, extra=()):
-    result = run_cli(
+    """``evaluate.py --csv FILES --json`` in this process; refusals are checked in a
+    real one (:func:`run_cli`)."""
+    result = run_in_process(
         "evaluate.py", "--model", str(model_path), "--csv", *map(str, files), "--json", *extra
     )
     return result, json.loads(result.stdout) if result.stdout.strip() else None
@@ -139,42 +141,59 @@ def test_a_jittered_grid_spans_the_record_and_holds_no_sample(tmp_path):
     assert not np.allclose(rec.acc[-2], rec.acc[-1])
 
 
-@pytest.mark.parametrize(
-    ("mutate", "message"),
-    [
-        (lambda h, r: (h, r[:100] + r[140:]), "line 102: time step"),
-        (lambda h, r: (h, [*r[:50], r[49], *r[50:]]), "line 52: time 0.245 s is duplicated"),
-        (
-            lambda h, r: (h, [*r[:10], [r[10][0], "nan", *r[10][2:]], *r[11:]]),
-            "line 12, column 'fl'",
-        ),
-        (
-            lambda h, r: (h, [*r[:10], [r[10][0], r[10][1], "inf", *r[10][3:]], *r[11:]]),
-            "column 'fr'",
-        ),
-        (
-            lambda h, r: (h, [*r[:7], [r[7][0], "abc", *r[7][2:]], *r[8:]]),
-            "line 9, column 'fl': 'abc'",
-        ),
-        (lambda h, r: (h[:4], [x[:4] for x in r]), "missing channel column 'rr'"),
-        (lambda h, r: (h, [[x[0], x[1], x[2], "0", x[4]] for x in r]), "column 'rl' is all zero"),
-        (lambda h, r: (h, [[x[0], x[1], x[2], x[3], "0.5"] for x in r]), "column 'rr' is constant"),
-        (lambda h, r: (h, r[:2000]), "SSI needs at least 28 s"),
-        (
-            lambda h, r: (h, [[repr(float(x[0]) * 5), *x[1:]] for x in r]),
-            "too low for the wheel-hop",
-        ),
-        (lambda h, r: (h, [*r[:5], r[5][:3], *r[6:]]), "line 7: 3 fields"),
-    ],
-)
-def test_refused_files_name_the_problem(model_path, clean, tmp_path, mutate, message):
+REFUSED = [
+    (lambda h, r: (h, r[:100] + r[140:]), "line 102: time step"),
+    (lambda h, r: (h, [*r[:50], r[49], *r[50:]]), "line 52: time 0.245 s is duplicated"),
+    (
+        lambda h, r: (h, [*r[:10], [r[10][0], "nan", *r[10][2:]], *r[11:]]),
+        "line 12, column 'fl'",
+    ),
+    (
+        lambda h, r: (h, [*r[:10], [r[10][0], r[10][1], "inf", *r[10][3:]], *r[11:]]),
+        "column 'fr'",
+    ),
+    (
+        lambda h, r: (h, [*r[:7], [r[7][0], "abc", *r[7][2:]], *r[8:]]),
+        "line 9, column 'fl': 'abc'",
+    ),
+    (lambda h, r: (h[:4], [x[:4] for x in r]), "missing channel column 'rr'"),
+    (lambda h, r: (h, [[x[0], x[1], x[2], "0", x[4]] for x in r]), "column 'rl' is all zero"),
+    (lambda h, r: (h, [[x[0], x[1], x[2], x[3], "0.5"] for x in r]), "column 'rr' is constant"),
+    (lambda h, r: (h, r[:2000]), "SSI needs at least 28 s"),
+    (
+        lambda h, r: (h, [[repr(float(x[0]) * 5), *x[1:]] for x in r]),
+        "too low for the wheel-hop",
+    ),
+    (lambda h, r: (h, [*r[:5], r[5][:3], *r[6:]]), "line 7: 3 fields"),
+]
+"""Mutations of the clean file's header and rows, and what the refusal must say."""
+
+
+@pytest.fixture(scope="module")
+def refused(model_path, clean, tmp_path_factory):
+    """Every :data:`REFUSED` file, given to one ``evaluate.py --csv`` process."""
+    folder = tmp_path_factory.mktemp("refused")
     header, rows = _rows(clean)
-    bad = _write(tmp_path / "bad.csv", *mutate(header, rows))
-    before = bad.read_bytes()
-    result = run_cli("evaluate.py", "--model", str(model_path), "--csv", str(bad))
-    assert_one_line_error(result, "bad.csv", message)
-    assert result.stderr.count("bad.csv") == 1  # named once
-    assert bad.read_bytes() == before  # inputs are never modified
+    files = [
+        _write(folder / f"bad_{k:02d}.csv", *mutate(header, rows))
+        for k, (mutate, _) in enumerate(REFUSED)
+    ]
+    before = [f.read_bytes() for f in files]
+    result = run_cli("evaluate.py", "--model", str(model_path), "--csv", *map(str, files))
+    return files, before, result
+
+
+@pytest.mark.parametrize("case", range(len(REFUSED)), ids=[m for _, m in REFUSED])
+def test_refused_files_name_the_problem(refused, case):
+    files, before, result = refused
+    assert result.returncode != 0
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == len(files), result.stderr  # one line per file, nothing else
+    (line,) = [line for line in lines if files[case].name in line]
+    assert REFUSED[case][1] in line, line
+    assert line.count(files[case].name) == 1  # named once
+    assert files[case].read_bytes() == before[case]  # inputs are never modified
 
 
 def test_one_bad_file_does_not_stop_the_others(model_path, clean, tmp_path):
