@@ -208,11 +208,12 @@ def test_one_bad_file_does_not_stop_the_others(model_path, clean, tmp_path):
 
 def test_bad_options_name_the_option_and_a_model_alone_is_enough(model_path, clean, tmp_path):
     for scale in ("fl=0", "rr=nan"):
-        result = run_cli(
+        result = run_in_process(
             "evaluate.py", "--model", str(model_path), "--csv", str(clean), "--scale", scale
         )
         assert_one_line_error(result, "--scale")
-    result = run_cli("evaluate.py", "--model", str(model_path), "--csv", str(clean), "--fs", "-5")
+    options = ("--csv", str(clean), "--fs", "-5")
+    result = run_in_process("evaluate.py", "--model", str(model_path), *options)
     assert_one_line_error(result, "--fs")
     # The classifier needs no baseline.json beside it (only --baseline does).
     alone = tmp_path / "alone"

@@ -19,7 +19,7 @@ from features.study import (
     sensitivity,
 )
 from generator import RoadSpec, presets, simulate_drives
-from tests.conftest import assert_one_line_error, run_cli
+from tests.conftest import assert_one_line_error, run_cli, run_in_process
 
 FIGURES = (
     "fig4_body_modes.png",
@@ -205,7 +205,7 @@ def test_sensitivity_is_model_slope_over_pooled_std():
     ],
 )
 def test_bad_arguments_give_one_line_errors(args, fragment):
-    result = run_cli("-m", "features", "study", *args)
+    result = run_in_process("-m", "features", "study", *args)
     assert result.returncode == 2
     assert_one_line_error(result, fragment)
 
