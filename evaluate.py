@@ -73,7 +73,9 @@ FEATURE_GROUPS = {
     "wheel-hop modes": ("wheel_",),
     "record level (rms, residual)": ("rms_", "energy_residual"),
     "axle forces": ("axle.", "axle_", "front_axle.", "rear_axle."),
+    "sensor gains": ("gain_",),
 }
+"""Feature groups of the shuffle test (name prefixes); every feature is in one group."""
 
 
 def default_splits(args: argparse.Namespace, train_config: dict[str, Any]) -> dict[str, Dataset]:

@@ -213,6 +213,18 @@ def test_macro_f1_counts_a_class_absent_from_the_split_as_zero_without_warning()
     assert s["macro_f1"] == pytest.approx(2 / 5)
 
 
+def test_shuffle_groups_cover_every_feature_once():
+    from evaluate import FEATURE_GROUPS
+
+    groups = [
+        [g for g, prefixes in FEATURE_GROUPS.items() if name.startswith(prefixes)]
+        for name in SCHEMA.names
+    ]
+    assert all(len(g) == 1 for g in groups), [
+        (n, g) for n, g in zip(SCHEMA.names, groups, strict=True) if len(g) != 1
+    ]
+
+
 def _train_on_saved(folder: Path, out_dir: Path, *options: str):
     """train.py for 20 epochs on ``folder``'s train.npz and val.npz."""
     from conftest import run_cli
