@@ -13,19 +13,23 @@ forces (:mod:`features.axle`), compared with the front and rear wheel-hop poles.
 velocities (same level, no left/right coherence, no front/rear delay): the
 input output-only SSI assumes. The difference between the two runs is the bias
 that a real road's coloured input causes (see README, "SSI accuracy").
+``--body-block-rows-s`` identifies bounce and pitch with other block rows than
+:data:`features.preprocess.BODY`'s (orders 2 up to what they allow).
 
     python benchmarks/ssi_accuracy.py [--seeds 100] [--first-seed 0] [--durations 120 60 30]
-        [--inputs road] [--speed-kmh 40]
+        [--inputs road] [--speed-kmh 40] [--body-block-rows-s 0.8]
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
 
 from features.analysis import analyse
+from features.preprocess import BODY, DEFAULT_BANDS
 from features.stabilization import mac
 from generator import RoadSpec, modes_by_label, presets, simulate_drive
 from generator.model import state_space
@@ -63,10 +67,14 @@ def main() -> None:
     parser.add_argument("--inputs", choices=("road", "independent"), default="road")
     parser.add_argument("--method", choices=("cov", "data"), default="cov")
     parser.add_argument("--speed-kmh", type=float, default=40.0)
+    parser.add_argument("--body-block-rows-s", type=float, default=BODY.block_rows_s)
     args = parser.parse_args()
+    body = replace(BODY, block_rows_s=args.body_block_rows_s)
+    body = replace(body, orders=tuple(range(2, 2 * body.block_rows() - 1, 2)))
+    bands = (body, *(b for b in DEFAULT_BANDS if b is not BODY))
     ref = modes_by_label(presets.paper())
     setup = f"{args.inputs} inputs, {args.speed_kmh:g} km/h, class B, 200 Hz, 1 % noise"
-    print(f"SSI-{args.method}, paper preset, {setup}")
+    print(f"SSI-{args.method}, paper preset, {setup}, body block rows {body.block_rows_s:g} s")
     print("errors: median absolute (signed) relative error vs the model's damped poles")
     for duration in args.durations:
         rows = {label: [] for label in (*LABELS, *AXLES)}
@@ -81,7 +89,7 @@ def main() -> None:
                 ).acc
             else:
                 acc = independent_inputs_drive(seed, duration, args.speed_kmh)
-            analysis = analyse(acc, FS, method=args.method)
+            analysis = analyse(acc, FS, method=args.method, bands=bands)
             for label, mode in analysis.by_label().items():
                 r = ref[label]
                 shape = np.array(list(r.shape.values()))
