@@ -13,11 +13,12 @@ forces (:mod:`features.axle`), compared with the front and rear wheel-hop poles.
 velocities (same level, no left/right coherence, no front/rear delay): the
 input output-only SSI assumes. The difference between the two runs is the bias
 that a real road's coloured input causes (see README, "SSI accuracy").
-``--body-block-rows-s`` identifies bounce and pitch with other block rows than
-:data:`features.preprocess.BODY`'s (orders 2 up to what they allow).
+``--body-block-rows-s`` and ``--body-lag-offset-s`` identify bounce and pitch with
+other block rows or skipped lags than :data:`features.preprocess.BODY`'s (orders
+2 up to what the block rows allow).
 
     python benchmarks/ssi_accuracy.py [--seeds 100] [--first-seed 0] [--durations 120 60 30]
-        [--inputs road] [--speed-kmh 40] [--body-block-rows-s 0.8]
+        [--inputs road] [--speed-kmh 40] [--body-block-rows-s 0.8] [--body-lag-offset-s 0]
 """
 
 from __future__ import annotations
@@ -68,8 +69,9 @@ def main() -> None:
     parser.add_argument("--method", choices=("cov", "data"), default="cov")
     parser.add_argument("--speed-kmh", type=float, default=40.0)
     parser.add_argument("--body-block-rows-s", type=float, default=BODY.block_rows_s)
+    parser.add_argument("--body-lag-offset-s", type=float, default=BODY.lag_offset_s)
     args = parser.parse_args()
-    body = replace(BODY, block_rows_s=args.body_block_rows_s)
+    body = replace(BODY, block_rows_s=args.body_block_rows_s, lag_offset_s=args.body_lag_offset_s)
     body = replace(body, orders=tuple(range(2, 2 * body.block_rows() - 1, 2)))
     bands = (body, *(b for b in DEFAULT_BANDS if b is not BODY))
     ref = modes_by_label(presets.paper())
