@@ -71,8 +71,13 @@ def main() -> None:
     parser.add_argument("--body-block-rows-s", type=float, default=BODY.block_rows_s)
     parser.add_argument("--body-lag-offset-s", type=float, default=BODY.lag_offset_s)
     args = parser.parse_args()
-    body = replace(BODY, block_rows_s=args.body_block_rows_s, lag_offset_s=args.body_lag_offset_s)
-    body = replace(body, orders=tuple(range(2, 2 * body.block_rows() - 1, 2)))
+    rows = round(args.body_block_rows_s * BODY.fs_hz)  # as Band.block_rows()
+    body = replace(
+        BODY,
+        block_rows_s=args.body_block_rows_s,
+        lag_offset_s=args.body_lag_offset_s,
+        orders=tuple(range(2, 2 * rows - 1, 2)),  # up to (i - 1) * 2 channels
+    )
     bands = (body, *(b for b in DEFAULT_BANDS if b is not BODY))
     ref = modes_by_label(presets.paper())
     setup = f"{args.inputs} inputs, {args.speed_kmh:g} km/h, class B, 200 Hz, 1 % noise"

@@ -95,6 +95,7 @@ def whittle_hz(y: np.ndarray, start_hz: float, start_zeta: float) -> float:
 
 
 def drive(system: tuple, duration_s: float, seed: int) -> np.ndarray:
+    """Zero-mean output of ``system`` under unit white noise (``duration_s`` at FS)."""
     u = np.random.default_rng(seed).standard_normal(round(duration_s * FS))
     y = dlsim(system, u)[1][:, 0]
     return y - y.mean()
@@ -115,12 +116,13 @@ def main() -> None:
         errors["Whittle ML, true structure"] = []
         for seed in range(args.seeds):
             y = drive(system, duration, seed)
+            poles = {}  # block rows -> (f_hz, zeta) of the order-2 model's pole
             for i in BLOCK_ROWS:
                 model = ssi_cov(y[:, None], FS, i, orders=(2,)).models[0]
                 k = int(np.argmax(model.mu.imag))
-                errors[f"SSI-cov, {i} block rows"].append(model.f_hz[k] / f_hz - 1)
-                if i == BLOCK_ROWS[0]:
-                    start = (model.f_hz[k], float(np.clip(model.zeta[k], 0.02, 0.9)))
+                poles[i] = (model.f_hz[k], float(np.clip(model.zeta[k], 0.02, 0.9)))
+                errors[f"SSI-cov, {i} block rows"].append(poles[i][0] / f_hz - 1)
+            start = poles[BLOCK_ROWS[0]]
             errors["Whittle ML, true structure"].append(whittle_hz(y, *start) / f_hz - 1)
         print(f"\n{duration:g} s records, {args.seeds} seeds")
         for name, e in errors.items():
