@@ -17,7 +17,7 @@ from features.blas import one_blas_thread
 from features.energy import cluster_variances, energy_shares, own_fractions
 from features.identify import Identification, identify
 from features.labels import BodyGeometry, label_modes
-from features.preprocess import DEFAULT_BANDS, Band, remove_trend
+from features.preprocess import DEFAULT_BANDS, Band
 from features.recording import CHANNELS
 
 
@@ -149,9 +149,7 @@ def analyse(
     ident = identify(
         acc, fs_hz, method=method, bands=bands, geometry=geometry, self_calibrate=self_calibrate
     )
-    detrended = remove_trend(np.asarray(acc, dtype=float))
-    if ident.gains is not None:
-        detrended = detrended / ident.gains
+    detrended = ident.detrended
     total = float(np.sum(np.var(detrended, axis=0)))
     found = [(band, mode) for band in ident.bands for mode in band.modes]
     variances = [v for band in ident.bands for v in cluster_variances(band.ssi, band.stabilization)]

@@ -84,6 +84,9 @@ class Identification:
         All selected modes of all bands, ascending in frequency.
     bands : tuple of BandIdentification
         Per-band results, in the order of the ``bands`` argument.
+    detrended : ndarray, shape (n, l)
+        The whole record after :func:`~features.preprocess.remove_trend`, the gains
+        divided out, before any band-limiting (m/s^2).
     gains : ndarray, shape (4,) or None
         Relative sensor gains divided out of the band signals (geometric mean 1),
         None if the record was used as measured.
@@ -93,6 +96,7 @@ class Identification:
     fs_hz: float
     modes: tuple[Mode, ...]
     bands: tuple[BandIdentification, ...]
+    detrended: np.ndarray
     gains: np.ndarray | None = None
 
     def rigid_band(self) -> BandIdentification | None:
@@ -267,4 +271,5 @@ def identify(
         for y, band in zip(signals, bands, strict=True)
     )
     modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))
-    return Identification(method, float(fs_hz), modes, results, gains)
+    detrended = acc if gains is None else acc / gains
+    return Identification(method, float(fs_hz), modes, results, detrended, gains)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -77,9 +78,6 @@ class SsiModel:
         Natural frequencies ``|lambda| / (2 pi)`` (Hz).
     zeta : ndarray, shape (n,)
         Damping ratios ``-Re(lambda) / |lambda|`` (-).
-    shapes : ndarray, shape (l, n)
-        Mode shapes ``C psi`` at the channels, each column scaled so that its
-        largest-modulus entry is 1 (-).
     """
 
     order: int
@@ -91,7 +89,14 @@ class SsiModel:
     poles: np.ndarray
     f_hz: np.ndarray
     zeta: np.ndarray
-    shapes: np.ndarray
+
+    @cached_property
+    def shapes(self) -> np.ndarray:
+        """Mode shapes ``C psi`` at the channels, shape (l, n), each column scaled so
+        that its largest-modulus entry is 1 (-); computed when first asked for (a
+        band identified in other coordinates only needs them at its channels,
+        :func:`map_outputs`)."""
+        return _shapes(self.C, self.psi)
 
 
 @dataclass(frozen=True)
@@ -218,9 +223,9 @@ def block_toeplitz(r: np.ndarray, block_rows: int, lag_offset: int = 0) -> np.nd
     return blocks.transpose(0, 2, 1, 3).reshape(i * n_ch, i * n_ch)
 
 
-def _poles_and_shapes(
-    a: np.ndarray, c: np.ndarray, fs_hz: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _poles(
+    a: np.ndarray, fs_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     mu, psi = np.linalg.eig(a)
     mu, psi = mu.astype(complex, copy=False), psi.astype(complex, copy=False)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -229,7 +234,7 @@ def _poles_and_shapes(
         order = np.lexsort((mu.imag, f_hz))
         mu, psi, lam, f_hz = mu[order], psi[:, order], lam[order], f_hz[order]
         zeta = np.where(np.isfinite(lam), -lam.real / np.abs(lam), 1.0)
-    return mu, psi, lam, f_hz, zeta, _shapes(c, psi)
+    return mu, psi, lam, f_hz, zeta
 
 
 def _shapes(c: np.ndarray, psi: np.ndarray) -> np.ndarray:
@@ -240,8 +245,7 @@ def _shapes(c: np.ndarray, psi: np.ndarray) -> np.ndarray:
 
 
 def _model(order: int, a: np.ndarray, c: np.ndarray, g: np.ndarray, fs_hz: float) -> SsiModel:
-    mu, psi, lam, f_hz, zeta, shapes = _poles_and_shapes(a, c, fs_hz)
-    return SsiModel(order, a, c, g, mu, psi, lam, f_hz, zeta, shapes)
+    return SsiModel(order, a, c, g, *_poles(a, fs_hz))
 
 
 def ssi_cov(
@@ -461,9 +465,7 @@ def map_outputs(result: SsiResult, p: np.ndarray) -> SsiResult:
     -------
     SsiResult
     """
-    models = tuple(
-        replace(m, C=p @ m.C, G=m.G @ p.T, shapes=_shapes(p @ m.C, m.psi)) for m in result.models
-    )
+    models = tuple(replace(m, C=p @ m.C, G=m.G @ p.T) for m in result.models)
     return SsiResult(
         result.method,
         result.fs_hz,

@@ -33,6 +33,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Protocol
 
@@ -98,10 +99,10 @@ class Stabilization:
         Model order of each pole with ``Im(mu) > 0`` and its index in that model.
     f_hz, zeta : ndarray, shape (k,)
         Frequency (Hz) and damping ratio (-) of each pole.
+    shapes : ndarray, shape (k, l), complex
+        Shape of each pole at the band's output channels (largest entry 1).
     physical : ndarray of bool, shape (k,)
         Passed the physical filter.
-    stable : ndarray of bool, shape (k,)
-        Physical and stable.
     members : tuple of ndarray of int
         Per selected mode, the poles (indices into the arrays above) it was
         estimated from. The wheel band's groups may share poles
@@ -116,10 +117,21 @@ class Stabilization:
     index: np.ndarray
     f_hz: np.ndarray
     zeta: np.ndarray
+    shapes: np.ndarray
     physical: np.ndarray
-    stable: np.ndarray
     members: tuple[np.ndarray, ...]
     modes: tuple[Mode, ...]
+
+    @cached_property
+    def stable(self) -> np.ndarray:
+        """Physical and stable (:func:`_stable_flags`), bool, shape (k,).
+
+        Computed when first asked for: only the ``"cluster"`` grouping selects
+        from it, the pattern groupings use it to draw the diagram only.
+        """
+        return _stable_flags(
+            self.order, self.f_hz, self.zeta, self.shapes, self.physical, self.criteria
+        )
 
 
 def mac(a: np.ndarray, b: np.ndarray) -> np.ndarray | float:
@@ -470,7 +482,6 @@ def stabilize(
         & (f_hz >= band.f_lo_hz)
         & (f_hz <= band.f_hi_hz)
     )
-    stable = _stable_flags(order, f_hz, zeta, shapes, physical, criteria)
     min_orders = max(2, int(np.ceil(criteria.min_support * len(ssi.models))))
     if band.grouping == "rigid_body" and shapes.shape[1] == 4:
         groups = _rigid_body_groups(
@@ -481,7 +492,7 @@ def stabilize(
             np.flatnonzero(physical), order, f_hz, shapes, min_orders, geometry or BodyGeometry()
         )
     else:
-        candidates = np.flatnonzero(stable)
+        candidates = np.flatnonzero(_stable_flags(order, f_hz, zeta, shapes, physical, criteria))
         labels = _clusters(f_hz[candidates], shapes[candidates], criteria)
         groups = [candidates[labels == k] for k in np.unique(labels)]
         groups = [g for g in groups if np.unique(order[g]).size >= min_orders]
@@ -489,7 +500,7 @@ def stabilize(
     groups = sorted(groups[: band.n_modes], key=lambda g: float(np.median(f_hz[g])))
     modes = tuple(_mode_of(g, band, order, index, f_hz, zeta, shapes) for g in groups)
     return Stabilization(
-        band, criteria, order, index, f_hz, zeta, physical, stable, tuple(groups), modes
+        band, criteria, order, index, f_hz, zeta, shapes, physical, tuple(groups), modes
     )
 
 
