@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from features.ssi import SsiModel, SsiResult
-from features.stabilization import Stabilization
+from features.stabilization import Stabilization, median
 
 
 def _pole_variances(model: SsiModel, indices: np.ndarray) -> np.ndarray:
@@ -79,7 +79,7 @@ def cluster_variances(ssi: SsiResult, stabilization: Stabilization) -> list[np.n
         here = members[stabilization.order[members] == model.order]
         if here.size:
             per_pole[here] = _pole_variances(model, stabilization.index[here])
-    return [np.median(per_pole[group], axis=0) for group in stabilization.members]
+    return [median(per_pole[group]) for group in stabilization.members]
 
 
 def own_fractions(stabilization: Stabilization) -> np.ndarray:

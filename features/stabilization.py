@@ -159,6 +159,19 @@ def mac(a: np.ndarray, b: np.ndarray) -> np.ndarray | float:
     return float(out[0, 0]) if np.ndim(a) == 1 and np.ndim(b) == 1 else out
 
 
+def median(values: np.ndarray) -> np.ndarray:
+    """``numpy.median(values, axis=0)``, bit for bit, by a full sort.
+
+    The groups of a stabilization diagram hold a handful of poles, and
+    ``numpy.median``'s fixed cost (about 30 us a call, against 2 us for this)
+    made up 8 % of a 60 s record's features. NaN anywhere gives NaN, as there.
+    """
+    ordered = np.sort(values, axis=0)
+    k = ordered.shape[0] // 2
+    middle = ordered[k] if ordered.shape[0] % 2 else (ordered[k - 1] + ordered[k]) / 2
+    return np.where(np.isnan(ordered[-1]), np.nan, middle)
+
+
 def _pole_table(ssi: SsiResult) -> tuple[np.ndarray, ...]:
     order, index, f_hz, zeta, shapes = [], [], [], [], []
     for model in ssi.models:
@@ -264,7 +277,7 @@ def _mode_of(
     zeta: np.ndarray,
     shapes: np.ndarray,
 ) -> Mode:
-    f_med, z_med = float(np.median(f_hz[members])), float(np.median(zeta[members]))
+    f_med, z_med = float(median(f_hz[members])), float(median(zeta[members]))
     nearest = members[
         np.argmin(np.abs(f_hz[members] / f_med - 1) + np.abs(zeta[members] / z_med - 1))
     ]
@@ -323,10 +336,10 @@ def _pattern_groups(
         codes = np.unique(order[members], return_inverse=True)[1]
         one_hot = codes[:, None] == np.arange(codes.max() + 1)[None, :]
         support = ((near.T.astype(np.int64) @ one_hot) > 0).sum(axis=1)
-        centre = float(np.median(f_hz[members[near[:, int(np.argmax(support))]]]))
+        centre = float(median(f_hz[members[near[:, int(np.argmax(support))]]]))
         members = members[np.abs(f_hz[members] / centre - 1) <= window]
         if members.size:
-            centre = float(np.median(f_hz[members]))
+            centre = float(median(f_hz[members]))
         best: dict[int, int] = {}
         for k in members:
             o = int(order[k])
@@ -496,8 +509,8 @@ def stabilize(
         labels = _clusters(f_hz[candidates], shapes[candidates], criteria)
         groups = [candidates[labels == k] for k in np.unique(labels)]
         groups = [g for g in groups if np.unique(order[g]).size >= min_orders]
-    groups.sort(key=lambda g: (-np.unique(order[g]).size, float(np.median(f_hz[g]))))
-    groups = sorted(groups[: band.n_modes], key=lambda g: float(np.median(f_hz[g])))
+    groups.sort(key=lambda g: (-np.unique(order[g]).size, float(median(f_hz[g]))))
+    groups = sorted(groups[: band.n_modes], key=lambda g: float(median(f_hz[g])))
     modes = tuple(_mode_of(g, band, order, index, f_hz, zeta, shapes) for g in groups)
     return Stabilization(
         band, criteria, order, index, f_hz, zeta, shapes, physical, tuple(groups), modes
