@@ -1,6 +1,6 @@
 """Train the tyre-fault classifier and fit the thresholded-SSI baseline.
 
-    python train.py                       # built-in defaults, about 6 minutes on 2 cores
+    python train.py                       # built-in defaults, about 5 minutes on 2 cores
     python train.py --train data/train.npz --val data/val.npz --out-dir runs --name mine
 
 With no datasets given, the default training and validation splits are made with
