@@ -67,6 +67,14 @@ UNSEEN_CARS = (10_000, 10_050)  # car ids never in train.py's pool
 # ------------------------------------------------------------------------------------------------
 
 PROG = "evaluate.py"
+METRICS, CONFUSION, DETECTION, DEFLATION = (
+    "metrics.json",
+    "confusion_matrices.png",
+    "detection_vs_deflation.png",
+    "deflation_pred_vs_true.png",
+)
+REPORT_FILES = (METRICS, CONFUSION, DETECTION, DEFLATION)
+"""What ``--report`` receives."""
 ERRORS = (ParameterError, FeaturesError, OSError, ValueError)  # user-input errors: one line each
 FEATURE_GROUPS = {
     "body modes": ("bounce.", "pitch.", "roll."),
@@ -220,14 +228,14 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
         if name == "test":
             folder = Path(args.report or Path(args.model).parent / "report")
             named = {"model": m, "baseline": b}
-            plot_confusion(named, folder / "confusion_matrices.png")
-            plot_detection(named, folder / "detection_vs_deflation.png")
+            plot_confusion(named, folder / CONFUSION)
+            plot_detection(named, folder / DETECTION)
             truth, label = data.arrays["deflation_pct"], data.arrays["label"]
             pairs = {}
             for key, mdl, defl in (("model", model, m_defl), ("baseline", baseline, b_defl)):
                 ok = (label > 0) & (mdl.predict(data.features) == label)
                 pairs[key] = (truth[ok], defl[ok])
-            plot_deflation(pairs, folder / "deflation_pred_vs_true.png")
+            plot_deflation(pairs, folder / DEFLATION)
             report["importance_macro_f1_drop"] = {
                 "model": permutation_importance(model, data),
                 "baseline": permutation_importance(baseline, data),
@@ -235,7 +243,7 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
     meta = next(iter(splits.values())).meta["config"]
     report["ssi_features_ms_per_window"] = ssi_ms_per_window(meta["duration_s"], meta["fs_hz"])
     folder = Path(args.report or Path(args.model).parent / "report")
-    atomic_write_bytes(folder / "metrics.json", json.dumps(report, indent=2).encode())
+    atomic_write_bytes(folder / METRICS, json.dumps(report, indent=2).encode())
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
@@ -288,7 +296,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
     if not args.csv:
         report = args.report or str(Path(args.model).parent / "report")
-        output_folder(report, "--report" if args.report else "--report (default beside --model)")
+        output_folder(
+            report, "--report" if args.report else "--report (default beside --model)", REPORT_FILES
+        )
         if not args.data:
             output_folder(args.cache_dir, "--cache-dir")
     return args

@@ -152,7 +152,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if not args.name or Path(args.name).name != args.name or args.name in (".", ".."):
         raise UsageError(f"--name must be a plain folder name, got {args.name!r}")
-    output_folder(str(Path(args.out_dir) / args.name), "--out-dir/--name")
+    output_folder(
+        str(Path(args.out_dir) / args.name), "--out-dir/--name", ("model.pt", "baseline.json")
+    )
     if not (args.train and args.val):
         output_folder(args.cache_dir, "--cache-dir")
     if args.device not in ("cpu", "cuda"):

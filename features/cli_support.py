@@ -112,10 +112,15 @@ def output_file(path: str, option: str) -> Path:
     return target
 
 
-def output_folder(path: str, option: str) -> Path:
-    """Check, before any work, that files can be written into folder ``path``."""
+def output_folder(path: str, option: str, files: tuple[str, ...] = ()) -> Path:
+    """Check, before any work, that files (among them ``files``) can be written into
+    folder ``path``: a folder in the way of one of ``files`` is refused now, not after
+    the work."""
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise UsageError(f"{option} {path}: exists and is not a folder")
     _writable_folder(target, option, path)
+    for name in files:
+        if (target / name).is_dir():
+            raise UsageError(f"{option} {path}: {target / name} is a folder, in the way of a file")
     return target

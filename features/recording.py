@@ -161,6 +161,22 @@ def _header(path: Path, line: str, fs_hz: float | None) -> tuple[list[int], list
     return [names.index(n) for n in wanted], wanted, extra
 
 
+def _is_number(cell: str) -> bool:
+    """Whether ``numpy.loadtxt`` reads ``cell`` as a float.
+
+    Python's ``float`` also reads digit-group underscores (``1_000``) and
+    non-ASCII digits, which numpy's parser refuses.
+    """
+    text = cell.strip()
+    if not text.isascii() or "_" in text:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _locate_bad_cell(path: Path, rows: list[str], cols: list[int], wanted: list[str], width: int):
     """Find the first malformed row or cell (slow path, only after a fast parse failed)."""
     for k, row in enumerate(rows):
@@ -170,12 +186,10 @@ def _locate_bad_cell(path: Path, rows: list[str], cols: list[int], wanted: list[
                 f"{path}: line {k + 2}: {len(cells)} fields where the header has {width}"
             )
         for c, name in zip(cols, wanted, strict=True):
-            try:
-                float(cells[c])
-            except ValueError:
+            if not _is_number(cells[c]):
                 raise RecordingError(
                     f"{path}: line {k + 2}, column {name!r}: {cells[c].strip()!r} is not a number"
-                ) from None
+                )
     raise RecordingError(f"{path}: the data rows cannot be parsed")
 
 

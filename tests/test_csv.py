@@ -171,6 +171,10 @@ REFUSED = [
         lambda h, r: (h, [*r[:7], [r[7][0], r[7][1] + " # note", *r[7][2:]], *r[8:]]),
         "line 9, column 'fl'",
     ),
+    (  # Python's float() reads digit-group underscores, numpy's parser does not
+        lambda h, r: (h, [*r[:7], [r[7][0], r[7][1], "1_000", *r[7][3:]], *r[8:]]),
+        "line 9, column 'fr': '1_000'",
+    ),
 ]
 """Mutations of the clean file's header and rows, and what the refusal must say."""
 

@@ -395,6 +395,14 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path, monkeypatch
         (blocked / "report").write_text("a file")
         blocked_cli = cli("evaluate.py", "--model", str(blocked / "model.pt"))
         assert_one_line_error(blocked_cli, "report: exists and is not a folder")
+        # ... and so are the files they will write: a folder in the way of one is refused now.
+        (blocked / "report").unlink()
+        (blocked / "report/metrics.json").mkdir(parents=True)
+        blocked_cli = cli("evaluate.py", "--model", str(blocked / "model.pt"))
+        assert_one_line_error(blocked_cli, "metrics.json is a folder, in the way of a file")
+        (blocked / "runs/x/model.pt").mkdir(parents=True)
+        in_the_way = cli("train.py", "--out-dir", str(blocked / "runs"), "--name", "x")
+        assert_one_line_error(in_the_way, "model.pt is a folder, in the way of a file")
         assert_one_line_error(cli("train.py", "--cache-dir", out_file), "--cache-dir")
     few_healthy = generate(
         DatasetConfig(
