@@ -26,11 +26,19 @@ import json
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from features.cli_support import ArgumentParser, UsageError, output_folder, run_main, whole_number
+from features.cli_support import (
+    ArgumentParser,
+    UsageError,
+    output_folder,
+    run_main,
+    warn,
+    whole_number,
+)
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
@@ -153,7 +161,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     if not args.name or Path(args.name).name != args.name or args.name in (".", ".."):
         raise UsageError(f"--name must be a plain folder name, got {args.name!r}")
     output_folder(
-        str(Path(args.out_dir) / args.name), "--out-dir/--name", ("model.pt", "baseline.json")
+        str(Path(args.out_dir) / args.name),
+        "--out-dir/--name",
+        ("model.pt", "baseline.json", "history.json"),
     )
     if not (args.train and args.val):
         output_folder(args.cache_dir, "--cache-dir")
@@ -221,7 +231,15 @@ def main(argv: list[str] | None = None) -> int:
             bar.set_postfix(train=f"{train_loss:.3f}", val=f"{val_loss:.3f}")
             bar.update(1)
 
-        model.fit(train.features, targets(train), val.features, targets(val), progress=progress)
+        with warnings.catch_warnings():  # the CLI says it below, in one line, if it applies
+            warnings.filterwarnings("ignore", message="the validation split has no healthy drive")
+            model.fit(train.features, targets(train), val.features, targets(val), progress=progress)
+    if calibration is None and not np.any(val.arrays["label"] == 0):
+        warn(
+            val.path,
+            "no healthy drive, and no --calibration: no alarm threshold can be set, so the "
+            "network declares its most probable class",
+        )
 
     if calibration is not None:
         model.calibrate(

@@ -278,6 +278,27 @@ def test_train_sets_the_alarm_threshold_on_validation_and_calibration_drives(
     assert model.alarm_threshold_ == pytest.approx(expected)
 
 
+def test_train_without_healthy_validation_drives_warns_in_one_line(tiny_run, tmp_path):
+    folder, _ = tiny_run
+    faulty = generate(
+        DatasetConfig(
+            episodes=12, seed=5, duration_s=40.0, ranges=ScenarioRanges(healthy_share=0.0)
+        ),
+        workers=1,
+    )
+    save(faulty, tmp_path / "faulty.npz")
+    val = ("--val", str(tmp_path / "faulty.npz"))
+    result = _train_on_saved(folder, tmp_path / "runs", *val)  # the later --val wins
+    assert result.returncode == 0, result.stderr
+    assert "UserWarning" not in result.stderr
+    warned = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
+    assert warned == [
+        f"warning: {tmp_path / 'faulty.npz'}: no healthy drive, and no --calibration: no alarm "
+        "threshold can be set, so the network declares its most probable class"
+    ]
+    assert load_checkpoint(tmp_path / "runs/default/model.pt").alarm_threshold_ is None
+
+
 def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
     folder, _ = tiny_run
     report = folder / "report"
