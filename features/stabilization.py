@@ -163,7 +163,7 @@ def median(values: np.ndarray) -> np.ndarray:
     """``numpy.median(values, axis=0)``, bit for bit, by a full sort.
 
     The groups of a stabilization diagram hold a handful of poles, and
-    ``numpy.median``'s fixed cost (about 30 us a call, against 2 us for this)
+    ``numpy.median``'s fixed cost (about 30 us a call, against 5 us for this)
     made up 8 % of a 60 s record's features. NaN anywhere gives NaN, as there.
     """
     ordered = np.sort(values, axis=0)
