@@ -405,7 +405,27 @@ def load(path: str | os.PathLike[str]) -> Dataset:
             f"{path}: features of shape {features.shape} do not match the "
             f"{len(schema.names)} names of its feature schema {schema.version}"
         )
+    _check_values(path, arrays, meta["config"])
     return Dataset(arrays=arrays, meta=meta, path=str(path))
+
+
+def _check_values(path: Path, arrays: dict[str, np.ndarray], config: Any) -> None:
+    """Labels, numbers and the window: what every reader of a dataset relies on."""
+    label = arrays["label"]
+    if not np.issubdtype(label.dtype, np.integer) or (
+        label.size and not 0 <= label.min() <= label.max() < len(FAULT_CLASSES)
+    ):
+        raise DatasetError(
+            f"{path}: label must hold integers 0-{len(FAULT_CLASSES) - 1} "
+            f"({', '.join(FAULT_CLASSES)}), got {label.dtype} values"
+        )
+    for name in ("deflation_pct", "pressures_bar", "features", "raw"):
+        if name in arrays and not np.issubdtype(arrays[name].dtype, np.floating):
+            raise DatasetError(f"{path}: {name} must hold numbers, got {arrays[name].dtype}")
+    for key in ("duration_s", "fs_hz"):
+        value = config.get(key) if isinstance(config, dict) else None
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise DatasetError(f"{path}: its config lacks a positive {key} (got {value!r})")
 
 
 _NOT_IN_DATASETS = ("__main__.py", "study.py", "plots.py")

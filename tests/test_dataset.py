@@ -1,6 +1,7 @@
 """Dataset generation: reproducible whatever the workers, atomic, loadable, disjoint splits."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -136,6 +137,33 @@ def test_wrong_files_are_refused(tmp_path):
     np.savez(tmp_path / "schema.npz", **arrays, meta=bad_schema)
     with pytest.raises(DatasetError, match="schema is malformed"):
         load(tmp_path / "schema.npz")
+
+
+HAND_EDITED = [
+    ({"label": np.array(["0", "1", "2"])}, {}, "label must hold integers 0-4"),
+    ({"label": np.array([0, 5, 1])}, {}, "label must hold integers 0-4"),
+    ({"deflation_pct": np.array(["0", "20", "30"])}, {}, "deflation_pct must hold numbers"),
+    ({"features": np.zeros((3, len(SCHEMA.names)), int)}, {}, "features must hold numbers"),
+    ({}, {"duration_s": None}, "its config lacks a positive duration_s (got None)"),
+    ({}, {"fs_hz": "fast"}, "its config lacks a positive fs_hz (got 'fast')"),
+]
+"""Edits of a valid file's arrays and config, and what the refusal must say."""
+
+
+@pytest.mark.parametrize("arrays, config, message", HAND_EDITED)
+def test_hand_edited_files_are_refused_naming_the_problem(tmp_path, arrays, config, message):
+    valid = {
+        "label": np.array([0, 1, 4]),
+        "deflation_pct": np.array([0.0, 20.0, 30.0]),
+        "features": np.zeros((3, len(SCHEMA.names))),
+    }
+    meta = {"config": {"duration_s": 60.0, "fs_hz": 200.0}, "feature_schema": SCHEMA.to_dict()}
+    np.savez(tmp_path / "valid.npz", **valid, meta=np.array(json.dumps(meta)))
+    assert len(load(tmp_path / "valid.npz")) == 3
+    meta["config"].update(config)
+    np.savez(tmp_path / "edited.npz", **{**valid, **arrays}, meta=np.array(json.dumps(meta)))
+    with pytest.raises(DatasetError, match=re.escape(f"{tmp_path / 'edited.npz'}: {message}")):
+        load(tmp_path / "edited.npz")
 
 
 def test_cli_writes_a_dataset_and_refuses_bad_arguments(cli, tmp_path):
