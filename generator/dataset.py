@@ -412,12 +412,16 @@ def load(path: str | os.PathLike[str]) -> Dataset:
 def _check_values(path: Path, arrays: dict[str, np.ndarray], config: Any) -> None:
     """Labels, numbers and the window: what every reader of a dataset relies on."""
     label = arrays["label"]
-    if not np.issubdtype(label.dtype, np.integer) or (
-        label.size and not 0 <= label.min() <= label.max() < len(FAULT_CLASSES)
-    ):
+    if not np.issubdtype(label.dtype, np.integer):
+        found = f"{label.dtype} values"
+    elif label.size and not 0 <= label.min() <= label.max() < len(FAULT_CLASSES):
+        found = f"values {label.min()} to {label.max()}"
+    else:
+        found = None
+    if found:
         raise DatasetError(
             f"{path}: label must hold integers 0-{len(FAULT_CLASSES) - 1} "
-            f"({', '.join(FAULT_CLASSES)}), got {label.dtype} values"
+            f"({', '.join(FAULT_CLASSES)}), got {found}"
         )
     for name in ("deflation_pct", "pressures_bar", "features", "raw"):
         if name in arrays and not np.issubdtype(arrays[name].dtype, np.floating):

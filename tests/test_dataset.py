@@ -141,7 +141,11 @@ def test_wrong_files_are_refused(tmp_path):
 
 HAND_EDITED = [
     ({"label": np.array(["0", "1", "2"])}, {}, "label must hold integers 0-4"),
-    ({"label": np.array([0, 5, 1])}, {}, "label must hold integers 0-4"),
+    (
+        {"label": np.array([0, 5, 1])},
+        {},
+        "label must hold integers 0-4 (none, fl, fr, rl, rr), got values 0 to 5",
+    ),
     ({"deflation_pct": np.array(["0", "20", "30"])}, {}, "deflation_pct must hold numbers"),
     ({"features": np.zeros((3, len(SCHEMA.names)), int)}, {}, "features must hold numbers"),
     ({}, {"duration_s": None}, "its config lacks a positive duration_s (got None)"),
