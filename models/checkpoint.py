@@ -31,6 +31,7 @@ from features.io import atomic_write_bytes, existing_file
 from features.vector import SCHEMA, FeatureSchema
 from generator import __version__
 from generator.params import ParameterError
+from generator.scenario import FAULT_CLASSES
 from models.classifier import Standardiser, TyreFaultClassifier, TyreNet
 
 FORMAT = "tyre-ssi-checkpoint/1"
@@ -121,6 +122,14 @@ def _rebuild(
             f"{path}: trained on feature schema {stored.version} ({len(stored.names)} features), "
             f"but this version computes {schema.version} ({len(schema.names)}); retrain the model"
         )
+    if tuple(payload["classes"]) != FAULT_CLASSES:
+        raise CheckpointError(
+            f"{path}: classes {list(payload['classes'])} are not this version's "
+            f"{list(FAULT_CLASSES)}"
+        )
+    for key in ("config", "metrics"):
+        if not isinstance(payload.get(key, {}), dict):
+            raise CheckpointError(f"{path}: damaged checkpoint ({key} is not a mapping)")
     params = dict(payload["hyperparameters"])
     params.pop("device", None)
     model = TyreFaultClassifier(device=device, **params)
@@ -129,6 +138,12 @@ def _rebuild(
     model.standardiser_ = Standardiser()
     model.standardiser_.mean_ = payload["standardiser"]["mean"].numpy().astype(np.float64)
     model.standardiser_.scale_ = payload["standardiser"]["scale"].numpy().astype(np.float64)
+    for name in ("mean_", "scale_"):
+        if getattr(model.standardiser_, name).shape != (len(stored.names),):
+            raise CheckpointError(
+                f"{path}: damaged checkpoint (the standardiser's {name.rstrip('_')} has shape "
+                f"{getattr(model.standardiser_, name).shape}, not ({len(stored.names)},))"
+            )
     model.net_ = TyreNet(len(stored.names), model.width, model.depth, model.dropout)
     try:
         model.net_.load_state_dict(payload["state_dict"])

@@ -185,6 +185,12 @@ def test_bad_checkpoints_are_refused(tmp_path):
         ({**good, "hyperparameters": {**good["hyperparameters"], "colour": 1}}, "colour"),
         ({**good, "hyperparameters": {**good["hyperparameters"], "width": -3}}, "damaged"),
         ({**good, "alarm_threshold": "high"}, "alarm_threshold"),
+        ({**good, "classes": ["ok", "flat"]}, r"classes \['ok', 'flat'\] are not"),
+        ({**good, "config": "x"}, r"config is not a mapping"),
+        (
+            {**good, "standardiser": {**good["standardiser"], "mean": torch.zeros(10)}},
+            r"the standardiser's mean has shape \(10,\)",
+        ),
     ]
     for k, (payload, message) in enumerate(damaged):
         torch.save(payload, tmp_path / f"d{k}.pt")
