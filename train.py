@@ -44,7 +44,7 @@ from features.io import atomic_write_bytes
 from features.vector import SCHEMA
 from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.params import ParameterError
-from generator.scenario import ScenarioRanges
+from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
@@ -219,6 +219,14 @@ def main(argv: list[str] | None = None) -> int:
             f"least {MIN_HEALTHY_TRAIN}"
         )
     check_disjoint_and_alike(splits)
+    counts = np.bincount(train.arrays["label"], minlength=len(FAULT_CLASSES))
+    absent = [name for name, n in zip(FAULT_CLASSES[1:], counts[1:], strict=True) if n == 0]
+    if absent:
+        warn(
+            train.path,
+            f"no drive with a faulty {', '.join(absent)} tyre: the network cannot learn to name "
+            + ("it" if len(absent) == 1 else "them"),
+        )
 
     # 2. The network, with early stopping on the validation loss, and its alarm threshold
     #    from the healthy drives it was not trained on.

@@ -305,6 +305,20 @@ def test_train_without_healthy_validation_drives_warns_in_one_line(tiny_run, tmp
     assert load_checkpoint(tmp_path / "runs/default/model.pt").alarm_threshold_ is None
 
 
+def test_train_on_healthy_drives_only_warns_that_faults_cannot_be_learnt(tiny_run, tmp_path):
+    folder, _ = tiny_run
+    ranges = dataclasses.replace(easy_ranges(), healthy_share=1.0)
+    healthy = generate(DatasetConfig(episodes=8, seed=21, duration_s=40.0, ranges=ranges))
+    save(healthy, tmp_path / "healthy.npz")
+    result = _train_on_saved(folder, tmp_path / "runs", "--train", str(tmp_path / "healthy.npz"))
+    assert result.returncode == 0, result.stderr
+    warned = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
+    assert warned == [
+        f"warning: {tmp_path / 'healthy.npz'}: no drive with a faulty fl, fr, rl, rr tyre: "
+        "the network cannot learn to name them"
+    ]
+
+
 def test_evaluate_writes_metrics_and_plots(tiny_run, cli):
     folder, _ = tiny_run
     report = folder / "report"
