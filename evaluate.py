@@ -226,7 +226,7 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
         b, _, b_defl = score(baseline, data)
         report["splits"][name] = {"path": data.path, "model": m, "baseline": b}
         if name == "test":
-            folder = Path(args.report or Path(args.model).parent / "report")
+            folder = Path(args.report)
             named = {"model": m, "baseline": b}
             plot_confusion(named, folder / CONFUSION)
             plot_detection(named, folder / DETECTION)
@@ -242,7 +242,7 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
             }
     meta = next(iter(splits.values())).meta["config"]
     report["ssi_features_ms_per_window"] = ssi_ms_per_window(meta["duration_s"], meta["fs_hz"])
-    folder = Path(args.report or Path(args.model).parent / "report")
+    folder = Path(args.report)
     atomic_write_bytes(folder / METRICS, json.dumps(report, indent=2).encode())
     if args.json:
         print(json.dumps(report, indent=2))
@@ -264,7 +264,7 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
             base_drop = report["importance_macro_f1_drop"]["baseline"][group]
             print(f"  {group:30s} model {drop:+.3f}   baseline {base_drop:+.3f}")
     print(f"\nSSI features per window: {report['ssi_features_ms_per_window']:.1f} ms")
-    print(f"wrote {folder / 'metrics.json'} and plots")
+    print(f"wrote {folder / METRICS} and plots")
     return 0
 
 
@@ -295,10 +295,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         if not (np.isfinite(factor) and factor != 0):
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
     if not args.csv:
-        report = args.report or str(Path(args.model).parent / "report")
-        output_folder(
-            report, "--report" if args.report else "--report (default beside --model)", REPORT_FILES
-        )
+        option = "--report" if args.report else "--report (default beside --model)"
+        args.report = args.report or str(Path(args.model).parent / "report")
+        output_folder(args.report, option, REPORT_FILES)
         if not args.data:
             output_folder(args.cache_dir, "--cache-dir")
     return args

@@ -212,14 +212,14 @@ def main(argv: list[str] | None = None) -> int:
         data.require_schema(SCHEMA)
     if calibration is not None and not np.any(calibration.arrays["label"] == 0):
         raise UsageError(f"{calibration.path}: no healthy drive to set the alarm threshold")
-    healthy = int(np.sum(train.arrays["label"] == 0))
+    counts = np.bincount(train.arrays["label"], minlength=len(FAULT_CLASSES))
+    healthy = int(counts[0])
     if healthy < MIN_HEALTHY_TRAIN:
         raise UsageError(
             f"{train.path}: {healthy} healthy drives; the baseline's references need at "
             f"least {MIN_HEALTHY_TRAIN}"
         )
     check_disjoint_and_alike(splits)
-    counts = np.bincount(train.arrays["label"], minlength=len(FAULT_CLASSES))
     absent = [name for name, n in zip(FAULT_CLASSES[1:], counts[1:], strict=True) if n == 0]
     if absent:
         warn(
