@@ -7,7 +7,7 @@ no noise and no coloured input: the easiest case there is). For each record
 length and seed the natural frequency ``|lambda| / 2 pi`` is estimated by
 
 - SSI-cov (:func:`features.ssi.ssi_cov`) at the matched order 2 with the body
-  band's 8 block rows, and with 4 and 16;
+  band's 8 block rows, and with 4 and 16, unweighted and with CVA weighting;
 - Whittle maximum likelihood with the true model structure (frequency and
   damping free), started at the SSI-cov estimate;
 
@@ -30,7 +30,7 @@ from _common import median_seconds  # noqa: F401  (pins BLAS threads before nump
 from scipy.optimize import minimize
 from scipy.signal import cont2discrete, dlsim, ss2tf
 
-from features.ssi import ssi_cov
+from features.ssi import WEIGHTINGS, ssi_cov
 from generator import modes_by_label, presets
 
 FS = 10.0
@@ -112,17 +112,19 @@ def main() -> None:
     print(f"one mode, f = {f_hz:.4f} Hz, zeta = {zeta:.4f} (the paper car's bounce), {FS:g} Hz")
     print("median absolute (signed) relative frequency error")
     for duration in args.durations:
-        errors: dict[str, list[float]] = {f"SSI-cov, {i} block rows": [] for i in BLOCK_ROWS}
+        runs = [(i, weighting) for weighting in WEIGHTINGS for i in BLOCK_ROWS]
+        names = {run: f"SSI-cov{' CVA' * (run[1] == 'cva')}, {run[0]} block rows" for run in runs}
+        errors: dict[str, list[float]] = {name: [] for name in names.values()}
         errors["Whittle ML, true structure"] = []
         for seed in range(args.seeds):
             y = drive(system, duration, seed)
-            poles = {}  # block rows -> (f_hz, zeta) of the order-2 model's pole
-            for i in BLOCK_ROWS:
-                model = ssi_cov(y[:, None], FS, i, orders=(2,)).models[0]
+            poles = {}  # (block rows, weighting) -> (f_hz, zeta) of the order-2 model's pole
+            for run in runs:
+                model = ssi_cov(y[:, None], FS, run[0], orders=(2,), weighting=run[1]).models[0]
                 k = int(np.argmax(model.mu.imag))
-                poles[i] = (model.f_hz[k], float(np.clip(model.zeta[k], 0.02, 0.9)))
-                errors[f"SSI-cov, {i} block rows"].append(poles[i][0] / f_hz - 1)
-            start = poles[BLOCK_ROWS[0]]
+                poles[run] = (model.f_hz[k], float(np.clip(model.zeta[k], 0.02, 0.9)))
+                errors[names[run]].append(poles[run][0] / f_hz - 1)
+            start = poles[runs[0]]
             errors["Whittle ML, true structure"].append(whittle_hz(y, *start) / f_hz - 1)
         print(f"\n{duration:g} s records, {args.seeds} seeds")
         for name, e in errors.items():

@@ -108,6 +108,8 @@ def output_file(path: str, option: str) -> Path:
     target = Path(path)
     if target.is_dir():
         raise UsageError(f"{option} {path}: is a folder; give a file name")
+    if target.exists() and not target.is_file():
+        raise UsageError(f"{option} {path}: is a pipe, socket or device; give a file name")
     _writable_folder(target.parent, option, path)
     return target
 

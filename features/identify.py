@@ -32,6 +32,7 @@ from features.ssi import (
     METHODS,
     MIN_COLUMNS_PER_ROW,
     SsiResult,
+    biased_correlations,
     map_outputs,
     output_correlations,
     run_ssi,
@@ -153,14 +154,19 @@ def min_duration_s(band: Band, n_channels: int) -> float:
     """Shortest record (s) that :func:`identify` accepts for a band.
 
     SSI needs ``2 i`` lags plus ``MIN_COLUMNS_PER_ROW`` Hankel columns per row
-    of the ``2 i l``-row block matrix, at the band's sample rate.
+    of the ``2 i l``-row block matrix, at the band's sample rate, where ``l`` is
+    the number of outputs SSI sees: the record's channels, or, for four corner
+    channels, the band's space (2 left-right sums or differences, 3 wheel-space
+    forces).
     """
+    maps = output_maps(band.space, BodyGeometry()) if n_channels == 4 else None
+    outputs = n_channels if maps is None else maps[0].shape[0]
     i = band.block_rows()
-    samples = band.lag_offset() + 2 * i + MIN_COLUMNS_PER_ROW * 2 * i * n_channels
+    samples = band.lag_offset() + 2 * i + MIN_COLUMNS_PER_ROW * 2 * i * outputs
     return samples / band.fs_hz
 
 
-def _band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
+def _check_duration(acc: np.ndarray, fs_hz: float, band: Band) -> None:
     duration = acc.shape[0] / fs_hz
     needed = min_duration_s(band, acc.shape[1])
     if duration < needed:
@@ -169,7 +175,6 @@ def _band_signal(acc: np.ndarray, fs_hz: float, band: Band) -> np.ndarray:
             f"{needed:.1f} s for {band.block_rows()} block rows at {band.fs_hz:g} Hz: "
             "use a longer record or a band with shorter block rows"
         )
-    return band_signal(acc, fs_hz, band)
 
 
 def _identify_band(
@@ -192,7 +197,10 @@ def _identify_band(
             r = axle_decoupled(r, geometry)
         if maps is not None:
             r = maps[0] @ r @ maps[0].T
-        ssi = ssi_cov_from_correlations(r, band.fs_hz, i, band.orders, band.lag_offset())
+        weights = None
+        if band.weighting == "cva":
+            weights = biased_correlations(y if maps is None else y @ maps[0].T, i - 1)
+        ssi = ssi_cov_from_correlations(r, band.fs_hz, i, band.orders, band.lag_offset(), weights)
     else:
         ssi = run_ssi(y if maps is None else y @ maps[0].T, band.fs_hz, method, i, band.orders)
     if maps is not None:
@@ -257,9 +265,10 @@ def identify(
     prepared: dict[tuple[float, float, float | None], np.ndarray] = {}
     signals = []
     for band in bands:
+        _check_duration(acc, fs_hz, band)
         key = (band.fs_hz, band.lowpass_hz, band.highpass_hz)
         if key not in prepared:
-            prepared[key] = _band_signal(acc, fs_hz, band)
+            prepared[key] = band_signal(acc, fs_hz, band)
         signals.append(prepared[key])
     rigid = rigid_band_index(bands, acc.shape[1])
     calibrate = self_calibrate and rigid is not None

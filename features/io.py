@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -16,9 +17,23 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     The temporary file lives in the target's folder (so the rename is atomic on
     POSIX), is flushed to disk before the rename, and is removed if the block
     raises: an interrupted write never leaves a truncated file under the final
-    name. Missing parent folders are created.
+    name. Missing parent folders are created. A symbolic link is written
+    through, as ``open`` would: the file it points to is replaced and the link
+    kept.
+
+    Raises
+    ------
+    OSError
+        If ``path`` is a pipe, socket or device (a rename would put a regular
+        file in its place: ``/dev/null`` for a root user), or cannot be written.
     """
     target = Path(path)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
+    if target.exists() and not (target.is_file() or target.is_dir()):
+        raise OSError(
+            errno.EINVAL, "is a pipe, socket or device, not a file: give a file name", str(target)
+        )
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)

@@ -79,6 +79,7 @@ import numpy as np
 from scipy.signal import butter, firwin, kaiserord, resample_poly, sosfilt
 
 from features.errors import IdentificationError
+from features.ssi import WEIGHTINGS
 
 ANTI_ALIAS_ATTENUATION_DB = 60.0
 """Stop-band attenuation of the decimation FIR (dB)."""
@@ -359,6 +360,9 @@ class Band:
         the corner correlations before SSI-cov (:func:`axle_decoupled`; four
         corner channels only). SSI-data works on the record itself and
         identifies it as it is.
+    weighting : {"none", "cva"}
+        Weighting of SSI-cov's Toeplitz matrix (:mod:`features.ssi`): none, or CVA,
+        whose weights come from the band's own outputs. SSI-data is unweighted.
     """
 
     name: str
@@ -376,6 +380,7 @@ class Band:
     space: str = "corner"
     patterns: tuple[str, ...] = RIGID_BODY_PATTERN_NAMES
     decouple_axles: bool = False
+    weighting: str = "none"
 
     def __post_init__(self) -> None:
         if not 0 < self.f_lo_hz < self.f_hi_hz <= self.lowpass_hz < self.fs_hz / 2:
@@ -386,6 +391,8 @@ class Band:
             raise ValueError(f"band {self.name!r}: need 0 < highpass_hz < f_lo_hz")
         if self.space not in SPACES:
             raise ValueError(f"band {self.name!r}: space must be one of {SPACES}")
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(f"band {self.name!r}: weighting must be one of {WEIGHTINGS}")
         if not set(self.patterns) <= set(RIGID_BODY_PATTERN_NAMES):
             raise ValueError(f"band {self.name!r}: patterns must be in {RIGID_BODY_PATTERN_NAMES}")
         if not self.orders or min(self.orders) < 1 or list(self.orders) != sorted(self.orders):
@@ -558,7 +565,21 @@ Skipping them took the median damping error of 120 s drives from 28 to 17 %
 the frequency error from 6.1 to 3.6 %; at 0.3 s the roll is lost in 4 % of the
 drives. It is a trade tuned for road inputs: with four independent white
 inputs the offset leaves 600 s drives' roll damping 17 % low instead of 2 %, a
-finite-record bias (+0.2 % at 2,400 s)."""
+finite-record bias (+0.2 % at 2,400 s).
+
+Unweighted, although CVA weighting (``weighting="cva"``, :mod:`features.ssi`)
+scatters less on one mode with the bounce's pole alone under white noise
+(``benchmarks/ssi_efficiency.py``: 1.9 % median frequency error at 120 s against
+2.7 %, 1.1 % for an efficient estimator): on the road it helps the roll only
+near 40 km/h. Median roll frequency / damping errors of 100 drives of 120 s
+(the full pipeline), unweighted 0.8 s block rows against CVA with 1.0 s (10
+rows, orders 2-18), the best weighted setting at 40 km/h: 20 km/h 8.3 / 37 %
+against 8.5 / 32 %; 40 km/h 3.6 / 17 % against 2.7 / 15 % (seeds 100-199: 5.1 /
+19 % against 3.1 / 13 %); 60 km/h 2.5 / 10 % against 2.9 / 7 %; 90 km/h 2.4 /
+11 % against 5.0 / 9 %; 120 km/h 2.7 / 10 % against 4.0 / 9 %. With CVA and
+the same 0.8 s block rows: 3.3 % at 40 km/h, 4.7 % at 90 km/h. A fleet drives
+at every speed, so the band stays unweighted. CVA on :data:`BODY` lost too
+(40 km/h: bounce 2.8 %, pitch 4.7 % against 2.6 and 3.8 %)."""
 
 DEFAULT_BANDS: tuple[Band, ...] = (BODY, ROLL, WHEEL)
 

@@ -16,7 +16,12 @@ whose leading ``n x n`` block is the inverse of the factor's leading block.
   ``R_k = E[y[k] y[0]^T] = C A^(k-1) G`` for ``k >= 1``, block Toeplitz matrix
   ``T = O_i C_i``, SVD, ``C`` from the first block row of ``O_i``, ``A`` from its
   shift structure and ``G = E[x[k+1] y[k]^T]`` from the last block column of
-  ``C_i``.
+  ``C_i``. Unweighted by default; with ``weighting="cva"`` (canonical variate
+  analysis) the SVD is of ``L^-1 T L^-T``, where ``L L^T`` is the covariance of
+  ``i`` consecutive outputs (the same for the past and the future block), and
+  ``O_i = L U S^1/2``: the singular values are then the canonical correlations
+  of past and future, and every direction of the output space counts by how
+  predictable it is, not by how much power it carries.
 * :func:`ssi_data` (SSI-data, Van Overschee & De Moor 1996, unweighted): block
   Hankel matrix of the outputs, LQ factorisation (QR of its transpose), the
   orthogonal projection of the future outputs on the past ones, SVD, Kalman
@@ -42,12 +47,15 @@ from functools import cached_property
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.linalg import qr, solve_triangular, svd
+from scipy.linalg import cholesky, qr, solve_triangular, svd
 
 from features.errors import IdentificationError
 
 METHODS = ("cov", "data")
 """Names of the two SSI variants accepted by :func:`run_ssi`."""
+
+WEIGHTINGS = ("none", "cva")
+"""Weightings of SSI-cov's Toeplitz matrix: none (principal components) or CVA."""
 
 MIN_COLUMNS_PER_ROW = 4
 """Hankel/Toeplitz columns ``j`` needed per row ``2 i l`` (-): fewer gives noisy covariances."""
@@ -114,7 +122,8 @@ class SsiResult:
     lag_offset : int
         Lags skipped before the Toeplitz matrix (SSI-cov; 0 for SSI-data) (-).
     singular_values : ndarray
-        All singular values of the Toeplitz matrix (SSI-cov) or of the projection
+        All singular values of the (weighted) Toeplitz matrix (SSI-cov; the
+        canonical correlations with CVA weighting) or of the projection
         (SSI-data), descending.
     r0 : ndarray, shape (l, l)
         Output covariance ``R_0 = E[y y^T]`` ((m/s^2)^2).
@@ -196,6 +205,60 @@ def output_correlations(y: np.ndarray, max_lag: int) -> np.ndarray:
     return (lagged @ y[:m]) / m
 
 
+def biased_correlations(y: np.ndarray, max_lag: int) -> np.ndarray:
+    """Output correlations ``R_k = sum_t y[t+k] y[t]^T / n`` for ``k = 0 ... max_lag``.
+
+    Every lag sums all ``n - k`` sample pairs and divides by ``n``: the biased
+    estimate, which, unlike :func:`output_correlations`, always makes a positive
+    semi-definite block Toeplitz matrix (it is the correlation of the record padded
+    with zeros), as the CVA weights of :func:`ssi_cov_from_correlations` need.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n, l)
+        Zero-mean outputs.
+    max_lag : int
+        Largest lag (samples), below ``n``.
+
+    Returns
+    -------
+    ndarray, shape (max_lag + 1, l, l)
+        ``R[k]`` in the squared units of ``y``.
+    """
+    n = y.shape[0]
+    return np.stack([y[k:].T @ y[: n - k] for k in range(max_lag + 1)]) / n
+
+
+CVA_RIDGE = 1e-8
+"""Floor of the CVA weights' output covariance, relative to its mean diagonal (-). A
+band-limited record has next to no power near its Nyquist frequency (the decimation
+FIR's stop band), and without sensor noise the covariance is singular to machine
+precision there; the floor caps the weights' gain in such directions at 1e4."""
+
+
+def _cva_factor(r: np.ndarray, block_rows: int) -> np.ndarray:
+    """Lower Cholesky factor ``L`` of the covariance of ``i`` consecutive outputs.
+
+    Block ``(a, b)`` of ``L L^T`` is ``R[a - b]`` (``R[-k] = R[k]^T``), the covariance
+    of both the past and the future block of the Toeplitz matrix, plus
+    :data:`CVA_RIDGE` times its mean diagonal on the diagonal.
+
+    Raises
+    ------
+    IdentificationError
+        If the outputs carry no signal.
+    """
+    i, n_ch = block_rows, r.shape[1]
+    lag = np.subtract.outer(np.arange(i), np.arange(i))  # a - b
+    blocks = r[np.abs(lag)]  # (i, i, l, l)
+    blocks = np.where((lag < 0)[:, :, None, None], blocks.transpose(0, 1, 3, 2), blocks)
+    cov = blocks.transpose(0, 2, 1, 3).reshape(i * n_ch, i * n_ch)
+    floor = CVA_RIDGE * np.trace(cov) / cov.shape[0]
+    if not floor > 0:
+        raise IdentificationError("CVA weighting needs outputs that carry a signal; these are zero")
+    return cholesky(cov + floor * np.eye(cov.shape[0]), lower=True, check_finite=False)
+
+
 def block_toeplitz(r: np.ndarray, block_rows: int, lag_offset: int = 0) -> np.ndarray:
     """Block Toeplitz matrix of output correlations.
 
@@ -254,6 +317,7 @@ def ssi_cov(
     block_rows: int,
     orders: Sequence[int] | None = None,
     lag_offset: int = 0,
+    weighting: str = "none",
 ) -> SsiResult:
     """Covariance-driven SSI for a range of model orders.
 
@@ -274,6 +338,9 @@ def ssi_cov(
     lag_offset : int
         ``k0``, lags skipped before the Toeplitz matrix (samples), e.g. to step over
         the wheelbase delay of the road input.
+    weighting : {"none", "cva"}
+        Unweighted (principal components, the default) or CVA weighting (see the
+        module docstring), with weights from :func:`biased_correlations` of ``y``.
 
     Returns
     -------
@@ -282,13 +349,17 @@ def ssi_cov(
     Raises
     ------
     IdentificationError
-        For NaN/inf samples, too short records or orders above ``(i - 1) l``.
+        For NaN/inf samples, too short records, orders above ``(i - 1) l``, an
+        unknown weighting, or CVA weighting of outputs that are all zero.
     """
+    if weighting not in WEIGHTINGS:
+        raise IdentificationError(f"unknown weighting {weighting!r}: use one of {WEIGHTINGS}")
     orders = _orders_for(y, block_rows, orders)
     max_lag = lag_offset + 2 * block_rows
     y = _check_input(y, max_lag, max(orders), block_rows)
+    weights = biased_correlations(y, block_rows - 1) if weighting == "cva" else None
     return ssi_cov_from_correlations(
-        output_correlations(y, max_lag), fs_hz, block_rows, orders, lag_offset
+        output_correlations(y, max_lag), fs_hz, block_rows, orders, lag_offset, weights
     )
 
 
@@ -298,6 +369,7 @@ def ssi_cov_from_correlations(
     block_rows: int,
     orders: Sequence[int],
     lag_offset: int = 0,
+    cva_correlations: np.ndarray | None = None,
 ) -> SsiResult:
     """SSI-cov on given output correlations (see :func:`ssi_cov`).
 
@@ -307,6 +379,10 @@ def ssi_cov_from_correlations(
         ``R[k] = E[y[t+k] y[t]^T]`` for ``k = 0, 1, ...``.
     fs_hz, block_rows, orders, lag_offset
         As for :func:`ssi_cov`.
+    cva_correlations : ndarray, shape (>= i, l, l), optional
+        Correlations ``R_0 ... R_(i-1)`` whose block Toeplitz matrix is positive
+        semi-definite (:func:`biased_correlations`), for CVA weighting; None
+        (default) for none.
 
     Returns
     -------
@@ -315,7 +391,8 @@ def ssi_cov_from_correlations(
     Raises
     ------
     IdentificationError
-        For fewer than ``k0 + 2 i`` lags or orders above ``(i - 1) l``.
+        For fewer than ``k0 + 2 i`` lags, orders above ``(i - 1) l`` or all-zero
+        ``cva_correlations``.
     """
     n_ch = r.shape[1]
     if r.shape[0] < lag_offset + 2 * block_rows:
@@ -324,7 +401,17 @@ def ssi_cov_from_correlations(
             f"after {lag_offset} skipped lags (need {lag_offset + 2 * block_rows})"
         )
     _check_orders(max(orders), block_rows, n_ch)
-    u, s, vt = svd(block_toeplitz(r, block_rows, lag_offset), lapack_driver="gesdd")
+    toeplitz = block_toeplitz(r, block_rows, lag_offset)
+    if cva_correlations is None:
+        u, s, vt = svd(toeplitz, lapack_driver="gesdd")
+    else:
+        # SVD of L^-1 T L^-T; then O_i = L U S^1/2 and C_i = S^1/2 V^T L^T, so the
+        # rest of the method runs on L U and V^T L^T as on the unweighted factors.
+        ell = _cva_factor(cva_correlations, block_rows)
+        half = solve_triangular(ell, toeplitz, lower=True, check_finite=False)
+        weighted = solve_triangular(ell, half.T, lower=True, check_finite=False).T
+        u, s, vt = svd(weighted, lapack_driver="gesdd")
+        u, vt = ell @ u, vt @ ell.T
     n_max = max(orders)
     q_up, r_up = qr(u[:-n_ch, :n_max], mode="economic")
     m_shift = q_up.T @ u[n_ch:, :n_max]

@@ -197,8 +197,10 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
     An episode is a drive of ``max_windows`` consecutive windows of
     ``duration_s`` each. With probability ``1 - healthy_share`` one tyre starts to
     leak at a random time (uniform over the first ``leak_start_max`` of the
-    drive): its pressure then falls linearly at ``leak_rate_pct_per_min`` (drawn
-    per episode) down to at most the top of ``deflation_pct``. Each window is
+    drive): until then it is a healthy tyre, within ``healthy_scatter_pct`` of
+    nominal like the others; from then its pressure falls linearly at
+    ``leak_rate_pct_per_min`` (drawn per episode) down to at most the top of
+    ``deflation_pct`` below nominal. Each window is
     simulated at the pressure of its mid-point (the leak is slow against the
     car's dynamics, whose memory is about a second) on a fresh stretch of road.
 
@@ -220,7 +222,8 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
 
     ## Info
     As :class:`TyreFaultEnv`, for the current window: ``deflation_pct`` at its
-    mid-point, and ``wheel`` and ``label`` (the action rewarded at its end) naming
+    mid-point (the leaking tyre's loss below nominal once its leak has begun, 0
+    before), and ``wheel`` and ``label`` (the action rewarded at its end) naming
     the leaking tyre once its leak has begun, "none" and 0 before. Plus ``t_s``
     (time at the window's end), ``leak_wheel`` (the tyre that leaks in this
     episode, or "none"), ``leak_start_s`` and ``leak_rate_pct_per_min``.
@@ -254,17 +257,23 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         self._t = 0
         self._leak_start_s = np.inf
         self._leak_rate = 0.0
+        self._leak_from_pct = 0.0
 
     @property
     def drive_length_s(self) -> float:
         """Length of a whole episode's drive (s)."""
         return self.max_windows * self.duration_s
 
-    def _deflation_at(self, t_s: float) -> float:
-        if self.scenario is None or self.scenario.wheel == "none":
-            return 0.0
+    def _leaking_tyre_at(self, t_s: float) -> float:
+        """Pressure loss of the leaking tyre at ``t_s`` (% of nominal; negative above)."""
         lost = self._leak_rate * max(0.0, t_s - self._leak_start_s) / 60.0
-        return float(min(lost, self.ranges.deflation_pct[1]))
+        return float(min(self._leak_from_pct + lost, self.ranges.deflation_pct[1]))
+
+    def _deflation_at(self, t_s: float) -> float:
+        """The label's deflation at ``t_s``: the leaking tyre's loss once it leaks, else 0."""
+        if self.scenario is None or not t_s > self._leak_start_s:
+            return 0.0
+        return max(0.0, self._leaking_tyre_at(t_s))
 
     def _current(self) -> Scenario:
         """The scenario of the current window: the leaking tyre at its mid-window pressure."""
@@ -274,7 +283,7 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         tyres = list(self.scenario.tyre_deflation_pct)
         deflation = self._deflation_at(mid)
         if self.scenario.wheel != "none":
-            tyres[CORNERS.index(self.scenario.wheel)] = deflation
+            tyres[CORNERS.index(self.scenario.wheel)] = self._leaking_tyre_at(mid)
         return Scenario(
             **{
                 **self.scenario.__dict__,
@@ -287,7 +296,7 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         assert self.scenario is not None
         info = super()._info()
         t_end = (self._t + 1) * self.duration_s
-        if self._deflation_at(t_end) == 0:  # no leak yet: the car is healthy so far
+        if not t_end > self._leak_start_s:  # no leak yet: the car is healthy so far
             info.update(wheel="none", label=0)
         info.update(
             t_s=t_end,
@@ -316,6 +325,8 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         rate = self.np_random.uniform(*self.leak_rate_range)
         self._leak_start_s = float(start if leak_start is None else leak_start)
         self._leak_rate = float(rate if leak_rate is None else leak_rate)
+        scatter = self.ranges.healthy_scatter_pct
+        self._leak_from_pct = float(self.np_random.uniform(-scatter, scatter))
         if self.scenario.wheel == "none":
             self._leak_start_s = np.inf
         self._t = 0
@@ -327,8 +338,9 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
             return -1.0
         t_now = (self._t + 1) * self.duration_s
         if self._deflation_at(t_now) < self.alarm_pct:
-            return 1.0 if self._deflation_at(t_now) > 0 else -1.0
-        crossed = self._leak_start_s + 60.0 * self.alarm_pct / self._leak_rate
+            return 1.0 if t_now > self._leak_start_s else -1.0
+        to_alarm = max(0.0, self.alarm_pct - self._leak_from_pct)
+        crossed = self._leak_start_s + 60.0 * to_alarm / self._leak_rate
         return 1.0 - 0.5 * max(0.0, t_now - crossed) / self.drive_length_s
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

@@ -256,6 +256,31 @@ def test_online_labels_name_the_leaking_tyre_only_once_it_leaks():
     assert reward > 0 and info["correct"] and info["deflation_error_pct"] is None
 
 
+def test_online_leaking_tyre_starts_within_the_healthy_scatter():
+    # Before its leak the tyre is one of the healthy ones, within +-5 % of nominal
+    # (drawn per episode, not exactly nominal); from the leak on it loses
+    # rate x time from there, and the alarm time counts from where it started.
+    env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=6)
+    pins = {"wheel": "fl", "leak_start_s": 12.0, "leak_rate_pct_per_min": 120.0}
+    starts = []
+    for seed in range(5):
+        _, info = env.reset(seed=seed, options=pins)
+        start = info["tyre_deflation_pct"][0]
+        assert abs(start) <= 5.0 and info["deflation_pct"] == 0.0
+        starts.append(start)
+        for _ in range(2):
+            info = env.step(0)[4]
+        # The third window's mid-point, 12.5 s: 0.5 s into the leak at 2 %/s.
+        assert info["tyre_deflation_pct"][0] == pytest.approx(start + 1.0)
+        assert info["deflation_pct"] == pytest.approx(max(0.0, start + 1.0))
+        for _ in range(2):
+            env.step(0)  # windows end at 20 and 25 s: start + 26 % > 20 % at 25 s
+        reward = env.step(1)[1]
+        crossed = 12.0 + (20.0 - start) / 2.0  # s
+        assert reward == pytest.approx(1.0 - 0.5 * (25.0 - crossed) / 30.0)
+    assert len(set(starts)) == 5
+
+
 def test_online_episode_truncates_at_drive_length():
     env = TyreFaultOnlineEnv(duration_s=2.0, max_windows=3)
     env.reset(seed=0, options={"wheel": "none"})

@@ -79,6 +79,10 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
             ["dataset", "--out", "x.npz", "--seed", "1", "--episodes", "99999999999"],
             ["episodes", "10,000,000"],
         ),
+        (
+            ["dataset", "--out", "x.npz", "--seed", "1", "--episodes", "2", "--duration-s", "14"],
+            ["duration_s = 14 s is too short for SSI features (at least 14.6 s)"],
+        ),
         (["simulate", "--out", "."], ["--out", "is a folder"]),
         (["launch"], ["launch"]),
     ],

@@ -1,15 +1,17 @@
 """Reading and writing the recording format."""
 
 import gzip
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_one_line_error
 
 from features.analysis import analyse
-from features.errors import RecordingError
-from features.identify import min_duration_s
-from features.preprocess import DEFAULT_BANDS
+from features.errors import IdentificationError, RecordingError
+from features.identify import identify, min_duration_s
+from features.preprocess import BODY, DEFAULT_BANDS, ROLL
 from features.recording import MIN_DURATION_S, Recording, read_recording, write_recording
 from generator import presets, simulate_drive
 
@@ -62,7 +64,7 @@ def test_validation_refuses_short_records_and_low_sample_rates():
     with pytest.raises(RecordingError, match="SSI needs at least 28 s"):
         _recording(n=2000).validate()
     with pytest.raises(RecordingError, match="SSI needs at least 28 s"):
-        _recording(n=5000).validate()  # 25 s: the body band's 8 block rows need 27.2 s
+        _recording(n=5000).validate()  # 25 s: the loader asks for 28 s
     with pytest.raises(RecordingError, match="too low for the wheel-hop band"):
         _recording(n=2000, fs=40.0).validate()
     with pytest.raises(RecordingError, match="more than 80 Hz"):
@@ -72,11 +74,23 @@ def test_validation_refuses_short_records_and_low_sample_rates():
 def test_the_shortest_accepted_record_can_be_analysed():
     # MIN_DURATION_S must cover every default band, or a record passes the
     # loader and then fails in SSI.
-    needed = max(min_duration_s(band, 4) for band in DEFAULT_BANDS)
-    assert needed <= MIN_DURATION_S < needed + 1.0
+    assert max(min_duration_s(band, 4) for band in DEFAULT_BANDS) <= MIN_DURATION_S
     drive = simulate_drive(presets.paper(), duration_s=MIN_DURATION_S, noise=0.01, seed=3)
     rec = Recording(acc=drive.acc, fs_hz=drive.fs_hz).validate()
     assert analyse(rec.acc, rec.fs_hz).axle is not None
+
+
+@pytest.mark.parametrize("band", DEFAULT_BANDS, ids=lambda band: band.title())
+def test_each_band_runs_on_its_shortest_record_and_refuses_a_shorter_one(band):
+    # min_duration_s counts the outputs SSI sees in the band's space (two for the
+    # left-right sums and differences, three in wheel space), and identify checks
+    # every band, also one that shares its pre-processed signal with another.
+    needed = min_duration_s(band, 4)
+    drive = simulate_drive(presets.paper(), duration_s=needed, noise=0.01, seed=3)
+    assert drive.acc.shape[0] == round(needed * drive.fs_hz)
+    identify(drive.acc, drive.fs_hz, bands=(band,))
+    with pytest.raises(IdentificationError, match=f"needs at least {needed:.1f} s"):
+        identify(drive.acc[:-20], drive.fs_hz, bands=(BODY, band) if band is ROLL else (band,))
 
 
 def test_reader_refuses_missing_channel_and_bad_time(tmp_path):
@@ -107,3 +121,25 @@ def test_an_interrupted_write_leaves_no_partial_recording(tmp_path, monkeypatch)
 def test_writer_is_atomic_and_leaves_no_temporary_files(tmp_path):
     write_recording(_recording(), tmp_path / "out" / "r.csv")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["r.csv"]
+
+
+def test_writer_writes_through_a_link_and_refuses_a_pipe(tmp_path):
+    # A rename onto the path would replace the link itself (leaving its target
+    # stale) or a pipe or device node (as root, /dev/null) with a regular file.
+    (tmp_path / "real.csv").write_text("old\n")
+    (tmp_path / "link.csv").symlink_to("real.csv")
+    write_recording(_recording(), tmp_path / "link.csv")
+    assert (tmp_path / "link.csv").is_symlink()
+    assert read_recording(tmp_path / "real.csv").acc.shape == (6000, 4)
+    os.mkfifo(tmp_path / "pipe")
+    with pytest.raises(OSError, match="is a pipe, socket or device"):
+        write_recording(_recording(), tmp_path / "pipe")
+    assert (tmp_path / "pipe").is_fifo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.csv", "pipe", "real.csv"]
+
+
+def test_cli_refuses_a_pipe_as_output_before_any_work(cli, tmp_path):
+    os.mkfifo(tmp_path / "pipe")
+    args = ("-m", "generator", "dataset", "--episodes", "2", "--seed", "1", "--out")
+    assert_one_line_error(cli(*args, str(tmp_path / "pipe")), "is a pipe, socket or device")
+    assert (tmp_path / "pipe").is_fifo()

@@ -172,11 +172,18 @@ def _exact_correlations(max_lag: int) -> np.ndarray:
     return np.stack(lags)
 
 
+@pytest.mark.parametrize("weighted", [False, True], ids=["unweighted", "cva"])
 @pytest.mark.parametrize("lag_offset", [0, 3])
-def test_ssi_cov_is_exact_on_exact_correlations(lag_offset: int) -> None:
-    """From the true correlations ``C A^(k-1) G`` the method returns the true model."""
+def test_ssi_cov_is_exact_on_exact_correlations(lag_offset: int, weighted: bool) -> None:
+    """From the true correlations ``C A^(k-1) G`` the method returns the true model,
+    with or without CVA weights (any invertible weighting spans the same space; an
+    error in undoing the weights would show in the poles, shapes and ``G``)."""
     r = _exact_correlations(40)
-    result = ssi_cov_from_correlations(r, FS_HZ, block_rows=10, orders=(6,), lag_offset=lag_offset)
+    result = ssi_cov_from_correlations(
+        r, FS_HZ, 10, orders=(6,), lag_offset=lag_offset, cva_correlations=r if weighted else None
+    )
+    if weighted:
+        assert np.all(result.singular_values <= 1 + 1e-9)  # canonical correlations
     model = result.models[0]
     f_ref, z_ref, s_ref = chain_modes()
     upper = model.mu.imag > 0
@@ -213,6 +220,52 @@ def test_models_reproduce_measured_correlations(fn) -> None:
     r3 = y[3 : 3 + m].T @ y[:m] / m
     rebuilt = model.C @ model.A @ model.A @ model.G
     np.testing.assert_allclose(rebuilt, r3, atol=0.1 * np.abs(r3).max())
+
+
+def _one_mode_record(seed: int, f_hz: float, zeta: float, fs_hz: float, n: int) -> np.ndarray:
+    """Displacement of one mode under white noise held over each sample (exact)."""
+    w = 2 * np.pi * f_hz
+    a = np.array([[0.0, 1.0], [-(w**2), -2 * zeta * w]])
+    ad = expm(a / fs_hz)
+    bd = np.linalg.solve(a, (ad - np.eye(2)) @ np.array([0.0, 1.0]))
+    u = np.random.default_rng(seed).standard_normal(n)
+    x = np.zeros(2)
+    y = np.empty(n)
+    for k in range(n):
+        y[k] = x[0]
+        x = ad @ x + bd * u[k]
+    return (y - y.mean())[:, None]
+
+
+def test_cva_weighting_scatters_less_on_a_heavily_damped_mode() -> None:
+    # The paper car's bounce pole (1.09 Hz, zeta 0.21) alone, at the body band's
+    # 10 Hz and 8 block rows, 120 s. On 200 seeds (benchmarks/ssi_efficiency.py)
+    # the median frequency error is 2.7 % unweighted and 1.9 % with CVA, against
+    # 1.1 % for an efficient estimator. Required: a clear gain on 40 seeds.
+    truth = modes_by_label(presets.paper())["bounce"]
+    errors: dict[str, list[float]] = {"none": [], "cva": []}
+    for seed in range(40):
+        y = _one_mode_record(seed, truth.f_hz, truth.zeta, 10.0, 1200)
+        for weighting, found in errors.items():
+            model = ssi_cov(y, 10.0, 8, orders=(2,), weighting=weighting).models[0]
+            found.append(abs(model.f_hz[np.argmax(model.mu.imag)] / truth.f_hz - 1))
+    assert np.median(errors["cva"]) < 0.85 * np.median(errors["none"])
+
+
+def test_cva_weighting_copes_with_dependent_channels_and_refuses_bad_input() -> None:
+    # A duplicated channel makes the weights' covariance singular; the ridge
+    # (CVA_RIDGE) keeps the chain's poles where they are.
+    y = plain(chain_record())[:20000]
+    y = y - y.mean(axis=0)
+    model = ssi_cov(np.column_stack([y, y[:, :1]]), FS_HZ, 20, orders=(6,), weighting="cva")
+    upper = model.models[0].mu.imag > 0
+    np.testing.assert_allclose(model.models[0].f_hz[upper], chain_modes()[0], rtol=0.01)
+    with pytest.raises(IdentificationError, match="unknown weighting 'pca'"):
+        ssi_cov(y, FS_HZ, block_rows=10, weighting="pca")
+    with pytest.raises(IdentificationError, match="carry a signal"):
+        ssi_cov(np.zeros((4000, 2)), FS_HZ, block_rows=10, weighting="cva")
+    with pytest.raises(ValueError, match="weighting must be one of"):
+        dataclasses.replace(CHAIN_BAND, weighting="pca")
 
 
 def test_identification_is_deterministic() -> None:
@@ -463,6 +516,26 @@ def test_roll_is_found_in_the_left_right_differences() -> None:
             errors.append(abs(modes[0].f_hz / truth.f_hz - 1))
     assert len(errors) >= 9
     assert np.median(errors) < 0.15
+
+
+def test_cva_weighting_would_put_the_roll_further_off_at_highway_speed() -> None:
+    # Why ROLL stays unweighted although CVA scatters less on one mode under white
+    # noise (the test above): on the road the roll at 90 km/h came out worse. On
+    # these 10 drives of 120 s, identified alone (no sensor gains): 2.5 % off
+    # unweighted, 3.0 % with CVA (100 drives: 2.4 and 4.7 %).
+    truth = modes_by_label(presets.paper())["roll"]
+    errors: dict[str, list[float]] = {"none": [], "cva": []}
+    for seed in range(10):
+        acc = simulate_drive(
+            presets.paper(), speed_kmh=90, duration_s=120, noise=0.01, seed=seed
+        ).acc
+        for weighting, found in errors.items():
+            band = dataclasses.replace(ROLL, weighting=weighting)
+            found.extend(
+                abs(m.f_hz / truth.f_hz - 1) for m in identify(acc, 200.0, bands=(band,)).modes
+            )
+    assert ROLL.weighting == "none" and len(errors["cva"]) == len(errors["none"]) == 10
+    assert np.median(errors["cva"]) > np.median(errors["none"])
 
 
 def test_skipping_the_first_lags_takes_out_most_of_the_roll_damping_bias() -> None:
