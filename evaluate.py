@@ -41,6 +41,7 @@ from features.cli_support import (
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
+from features.workers import keep_freed_memory
 from generator.dataset import (
     Dataset,
     DatasetConfig,
@@ -305,6 +306,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    keep_freed_memory()  # this process makes the datasets with --workers 1
     model = load_checkpoint(args.model)
     baseline_path = Path(args.model).parent / "baseline.json"
     if args.csv:

@@ -42,6 +42,7 @@ from features.cli_support import (
 from features.errors import FeaturesError
 from features.io import atomic_write_bytes
 from features.vector import SCHEMA
+from features.workers import keep_freed_memory
 from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
@@ -180,6 +181,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     started = time.perf_counter()
+    keep_freed_memory()  # this process makes the datasets with --workers 1
 
     # 1. Data: the given splits, or the default ones (generated once, then cached).
     ranges = default_ranges()

@@ -1,6 +1,7 @@
 """End-to-end dataset throughput: simulation + SSI features of 60 s drives at 200 Hz.
 
-Reports episodes per second with 1 and 2 local workers (one BLAS thread each),
+Reports episodes per second with 1 and 2 local workers (one BLAS thread each and
+:func:`features.workers.keep_freed_memory`, in this process for the 1-worker run too),
 the size of a 10,000-episode features file, extrapolated from the measured
 file, and where one worker's time goes (simulation of a drive against its SSI
 features, medians over 20 episodes). The baseline is the 1-worker run of the
@@ -20,6 +21,7 @@ import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
 
 from features.vector import extract_features
+from features.workers import keep_freed_memory
 from generator.dataset import DatasetConfig, generate, save
 from generator.env import TyreFaultEnv
 
@@ -45,6 +47,7 @@ def main() -> None:
     parser.add_argument("--duration-s", type=float, default=60.0)
     args = parser.parse_args()
     config = DatasetConfig(episodes=args.episodes, seed=123, duration_s=args.duration_s)
+    keep_freed_memory()  # as the dataset command line does for --workers 1
     rates = {}
     for workers in (1, 2):
         start = time.perf_counter()

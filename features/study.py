@@ -80,6 +80,7 @@ from features.labels import BODY_LABELS, LABELS, WHEEL_LABELS, BodyGeometry
 from features.preprocess import DEFAULT_BANDS
 from features.recording import CHANNELS
 from features.ssi import METHODS
+from features.workers import prepare_worker
 from generator import RoadSpec, modes_by_label, presets, simulate_drive, state_space
 from generator.params import CORNERS, ParameterError, VehicleParams
 
@@ -477,13 +478,6 @@ def _analyse(config: StudyConfig, acc: np.ndarray) -> Analysis:
     return analyse(acc, config.fs_hz, method=config.method, geometry=config.geometry())
 
 
-def _pin_blas_threads() -> None:
-    """One BLAS thread per worker, so that W workers use W cores."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-
-
 class _InProcess:
     """The part of :class:`concurrent.futures.Executor` used here, run in this process."""
 
@@ -504,7 +498,7 @@ def _pool(workers: int) -> Any:
     """A process pool of ``workers`` (BLAS pinned to one thread each), or this process."""
     if workers <= 1:
         return _InProcess()
-    return ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads)
+    return ProcessPoolExecutor(max_workers=workers, initializer=prepare_worker)
 
 
 def _run_drives(

@@ -117,6 +117,10 @@ def _simulate(args) -> int:
 def _dataset(args) -> int:
     from tqdm import tqdm
 
+    from features.workers import keep_freed_memory
+
+    keep_freed_memory()  # this process does the work with --workers 1
+
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,

@@ -47,6 +47,7 @@ import numpy as np
 
 from features.io import atomic_path, existing_file
 from features.vector import SCHEMA, FeatureSchema, extract_features
+from features.workers import prepare_worker
 from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from generator.simulate import MAX_DRIVE_SAMPLES
@@ -172,13 +173,6 @@ def episode_seeds(seed: int, start: int, stop: int) -> np.ndarray:
     return np.array([c.generate_state(1, dtype=np.uint64)[0] for c in children], dtype=np.uint64)
 
 
-def _pin_blas_threads() -> None:
-    """One BLAS thread per worker: two workers on two cores must not oversubscribe."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-
-
 def run_shard(config: DatasetConfig, start: int, stop: int) -> dict[str, np.ndarray]:
     """Simulate (and analyse) episodes ``start .. stop - 1``; arrays keyed as in the file."""
     from generator.env import TyreFaultEnv
@@ -223,7 +217,7 @@ def _local_results(
             for a, b in shards:
                 yield (a, b), run_shard(config, a, b)
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_pin_blas_threads) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=prepare_worker) as pool:
         futures = {pool.submit(run_shard, config, a, b): (a, b) for a, b in shards}
         try:
             for future in as_completed(futures):
@@ -262,7 +256,7 @@ def _dask_results(
                 f"--scheduler {scheduler}: no Dask worker joined it within "
                 f"{DASK_WORKER_WAIT_S:g} s; start some with `dask worker {scheduler}`"
             ) from None
-        client.run(_pin_blas_threads)
+        client.run(prepare_worker)
         futures = {client.submit(run_shard, config, a, b, pure=False): (a, b) for a, b in shards}
         for future in dask_completed(futures):
             yield futures[future], future.result()

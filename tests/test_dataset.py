@@ -1,7 +1,10 @@
 """Dataset generation: reproducible whatever the workers, atomic, loadable, disjoint splits."""
 
 import json
+import platform
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -240,3 +243,12 @@ def test_an_unreachable_dask_scheduler_is_one_line(tmp_path):
     result = run_cli("-m", "generator", "dataset", *args, "--scheduler", "notanaddress")
     assert_one_line_error(result, "--scheduler notanaddress: cannot reach a Dask scheduler")
     assert not (tmp_path / "d.npz").exists()
+
+
+def test_workers_keep_freed_memory_on_glibc():
+    # A fresh interpreter, so that the setting does not leak into the test process.
+    # glibc takes both mallopt settings; elsewhere nothing changes and it says so.
+    code = "from features.workers import keep_freed_memory; print(keep_freed_memory())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
+    assert out.stdout.strip() == str(glibc)
