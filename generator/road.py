@@ -30,6 +30,8 @@ from generator.params import ParameterError
 N0_CYCLES_PER_M = 0.1
 ISO8608_GD_N0_M3: dict[str, float] = {cls: 16e-6 * 4.0**k for k, cls in enumerate("ABCDEFGH")}
 """Geometric mean of each ISO 8608 class, ``G_d(n0)`` (m^3): A 16e-6 ... H 262144e-6."""
+BAND_EDGE_RTOL = 1e-9
+"""Relative tolerance of the profile band's edges (-)."""
 
 
 @dataclass(frozen=True)
@@ -74,10 +76,15 @@ class RoadSpec:
         return self.speed_kmh / 3.6
 
     def displacement_psd(self, n_cycles_per_m: np.ndarray) -> np.ndarray:
-        """One-sided spatial displacement PSD ``G_d(n)`` (m^3) inside the band, 0 outside."""
+        """One-sided spatial displacement PSD ``G_d(n)`` (m^3) inside the band, 0 outside.
+
+        The band's edges belong to it to within :data:`BAND_EDGE_RTOL`: a harmonic
+        ``k / (v T)`` that lies on an edge (0.01 cycles/m is the 20th harmonic of a
+        60 s drive at 120 km/h) comes out of ``f / v`` a rounding error below it.
+        """
         n = np.asarray(n_cycles_per_m, dtype=float)
         lo, hi = self.band_cycles_per_m
-        inside = (n >= lo) & (n <= hi)
+        inside = (n >= lo * (1 - BAND_EDGE_RTOL)) & (n <= hi * (1 + BAND_EDGE_RTOL))
         gd = ISO8608_GD_N0_M3[self.road_class] * (np.where(inside, n, 1.0) / N0_CYCLES_PER_M) ** -2
         return np.where(inside, gd, 0.0)
 

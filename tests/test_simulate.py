@@ -16,6 +16,7 @@ from generator import (
 )
 from generator.model import state_space
 from generator.params import ParameterError
+from generator.road import track_weights
 from generator.simulate import transfer_function
 
 FS = 200.0
@@ -215,3 +216,17 @@ def test_a_road_with_no_content_in_the_sampled_band_is_refused(speed_kmh):
     # 0.01-10 cycles/m at 0.001 km/h lies below 1 / (10 s); at 1e6 km/h above 100 Hz.
     with pytest.raises(ParameterError, match="holds no harmonic"):
         simulate_drive(presets.paper(), speed_kmh=speed_kmh, duration_s=10)
+
+
+def test_a_harmonic_on_the_band_edge_belongs_to_the_band():
+    # 0.01 cycles/m is the 20th harmonic of a 60 s drive at 120 km/h (2 km of road);
+    # f / v puts it a rounding error below the edge, and it used to be left out.
+    road = RoadSpec(speed_kmh=120.0)
+    n = 12000
+    weights = track_weights(road, n, FS, 2.8, 1.4)
+    f = np.fft.rfftfreq(n, 1.0 / FS)
+    edge = 20
+    assert f[edge] / road.speed_mps < road.band_cycles_per_m[0]  # the rounding
+    expected = np.sqrt(2.0 * road.displacement_psd(np.array([0.01]))[0] * FS / n / road.speed_mps)
+    assert abs(weights[edge, 0, 0]) == pytest.approx(expected * n / 2, rel=1e-6)
+    assert weights[edge - 1, 0, 0] == 0
