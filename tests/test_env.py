@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import generator  # noqa: F401  (registers the environments)
 from features.vector import SCHEMA
+from generator.dataset import shortest_record_s
 from generator.env import TyreFaultEnv, TyreFaultOnlineEnv
 from generator.params import ParameterError
 
@@ -147,6 +148,19 @@ def test_features_observation_follows_schema():
     obs, _ = env.reset(seed=0)
     assert obs.shape == (len(SCHEMA.names),) and obs.dtype == np.float32
     assert np.all(np.isfinite(obs))
+
+
+def test_the_shortest_window_the_features_mode_accepts_can_be_analysed():
+    # The check (check_feature_window) and SSI (min_duration_s) agree: 14.6 s, the
+    # roll band's 8 block rows of two outputs after its 0.2 s lag offset.
+    shortest = shortest_record_s()
+    assert shortest == pytest.approx(14.6)
+    env = TyreFaultEnv(duration_s=shortest, observation="features")
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        assert np.all(np.isfinite(obs))
+    with pytest.raises(ParameterError, match="too short for SSI features"):
+        TyreFaultEnv(duration_s=shortest - 0.1, observation="features")
 
 
 @pytest.mark.parametrize("wheel", ["fl", "fr", "rl", "rr"])
