@@ -166,10 +166,6 @@ def _numbers(text: str, option: str) -> tuple[float, ...]:
 def _study(args) -> int:
     from tqdm import tqdm
 
-    from features.workers import keep_freed_memory
-
-    keep_freed_memory()  # this process does the work with --workers 1
-
     from features.study import (
         DEFAULT_SENSITIVITY_DURATIONS_S,
         StudyConfig,
@@ -177,6 +173,9 @@ def _study(args) -> int:
         format_summary,
         run_study,
     )
+    from features.workers import keep_freed_memory
+
+    keep_freed_memory()  # this process does the work with --workers 1
 
     try:
         config = StudyConfig(

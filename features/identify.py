@@ -159,10 +159,8 @@ def min_duration_s(band: Band, n_channels: int) -> float:
     channels, the band's space (2 left-right sums or differences, 3 wheel-space
     forces).
     """
-    maps = output_maps(band.space, BodyGeometry()) if n_channels == 4 else None
-    outputs = n_channels if maps is None else maps[0].shape[0]
     i = band.block_rows()
-    samples = band.lag_offset() + 2 * i + MIN_COLUMNS_PER_ROW * 2 * i * outputs
+    samples = band.lag_offset() + 2 * i + MIN_COLUMNS_PER_ROW * 2 * i * band.n_outputs(n_channels)
     return samples / band.fs_hz
 
 

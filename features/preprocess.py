@@ -241,6 +241,8 @@ class Criteria:
 
 SPACES = ("corner", "wheel", "symmetric", "antisymmetric")
 """Output spaces a band can be identified in (:attr:`Band.space`)."""
+SPACE_OUTPUTS = {"wheel": 3, "symmetric": 2, "antisymmetric": 2}
+"""Outputs SSI sees in each space other than the corners (rows of :func:`output_maps`'s ``W``)."""
 RIGID_BODY_PATTERN_NAMES = ("heave", "pitch", "roll")
 """The rigid-body patterns a body mode can follow (``"warp"`` is no rigid-body motion)."""
 ANTISYMMETRIC = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -397,6 +399,11 @@ class Band:
             raise ValueError(f"band {self.name!r}: patterns must be in {RIGID_BODY_PATTERN_NAMES}")
         if not self.orders or min(self.orders) < 1 or list(self.orders) != sorted(self.orders):
             raise ValueError(f"band {self.name!r}: orders must be positive and ascending")
+
+    def n_outputs(self, n_channels: int) -> int:
+        """Outputs SSI sees for a record of ``n_channels``: the space's for the four
+        corners (:data:`SPACE_OUTPUTS`), otherwise the channels themselves."""
+        return SPACE_OUTPUTS.get(self.space, n_channels) if n_channels == 4 else n_channels
 
     def block_rows(self) -> int:
         """Number of block rows ``i`` at the band's sample rate (-)."""

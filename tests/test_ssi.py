@@ -598,3 +598,11 @@ def test_wheel_band_rejects_a_lightly_damped_road_feature(zeta_min: float, rejec
     assert bool(st.physical[light].any()) is not rejected
     hops = [m.f_hz for m in analysis.modes if m.label is not None and m.label.startswith("wheel")]
     assert len(hops) == 4 and max(hops) < 13.0
+
+
+@pytest.mark.parametrize("space", ["corner", "wheel", "symmetric", "antisymmetric"])
+def test_band_output_count_is_that_of_its_output_map(space: str) -> None:
+    band = dataclasses.replace(BODY, space=space)
+    maps = output_maps(space, BodyGeometry())
+    assert band.n_outputs(4) == (4 if maps is None else maps[0].shape[0])
+    assert band.n_outputs(3) == 3
