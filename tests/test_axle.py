@@ -103,6 +103,28 @@ def test_relative_gains_are_recovered_and_divided_out():
     assert abs(raw - exact) > 0.1
 
 
+def test_energy_shares_and_rms_are_those_of_exact_sensors_once_the_gains_are_divided_out():
+    # Gains 0.85 / 1.2 / 1.2 / 0.85 (ratio 1.41, inside MAX_GAIN_RATIO) raise the
+    # record's total variance by about 8 %. The modes' variances and the total both
+    # come from the calibrated record, so every share stays within 0.1 points of the
+    # exact sensors' (measured: at most 0.03) and the RMS within 0.5 % of the exact
+    # one times the gains' geometric mean, the scale no relative calibration can
+    # know (the gains are recovered within 0.2 %). Dividing the gains out of the
+    # bands only would put the shares several percent low.
+    gains = np.array([0.85, 1.2, 1.2, 0.85])
+    drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=4)
+    exact = analyse(drive.acc, FS)
+    calibrated = analyse(drive.acc * gains, FS)
+    shares = {m.label: m.energy_pct for m in exact.modes if m.label}
+    assert len(shares) == 7
+    for mode in calibrated.modes:
+        if mode.label:
+            assert mode.energy_pct == pytest.approx(shares[mode.label], abs=0.1), mode.label
+    assert calibrated.residual_pct == pytest.approx(exact.residual_pct, abs=0.2)
+    scale = np.exp(np.mean(np.log(gains)))
+    np.testing.assert_allclose(calibrated.rms, exact.rms * scale, rtol=5e-3)
+
+
 def test_exact_sensors_on_a_car_with_unequal_tracks_keep_unit_gains():
     # With half tracks 0.76 m (front) and 0.72 m (rear) the rigid-body constraint
     # is (t_r, -t_r, -t_f, t_f), not (1, -1, -1, 1): assuming equal tracks reads
