@@ -30,8 +30,11 @@ from typing import Any
 import numpy as np
 
 from features.cli_support import (
+    CORRECTED,
+    SENSOR_HIGHPASS_HELP,
     ArgumentParser,
     UsageError,
+    corner_hz,
     output_folder,
     parse_corner_values,
     run_main,
@@ -289,6 +292,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--fs", type=float, help="sample rate (Hz) of CSVs without a time column")
     parser.add_argument("--scale", help="per-channel factors, e.g. fl=0.31,fr=0.27,rl=0.28,rr=0.27")
     parser.add_argument("--modes", action="store_true", help="CSV mode: print the modal table")
+    parser.add_argument(
+        "--sensor-highpass-hz",
+        type=corner_hz,
+        default=0.0,
+        help="CSV mode: " + SENSOR_HIGHPASS_HELP + CORRECTED,
+    )
     parser.add_argument(
         "--episodes", type=whole_number(1), default=TEST_EPISODES, help="default test split size"
     )

@@ -15,10 +15,16 @@ input output-only SSI assumes. The difference between the two runs is the bias
 that a real road's coloured input causes (see README, "SSI accuracy").
 ``--body-block-rows-s`` and ``--body-lag-offset-s`` identify bounce and pitch with
 other block rows or skipped lags than :data:`features.preprocess.BODY`'s (orders
-2 up to what the block rows allow).
+2 up to what the block rows allow). ``--sensor-highpass-hz`` gives the road drives
+AC-coupled sensors (a first-order high-pass, like the paper's piezoelectric ones
+near 0.5 Hz; :class:`generator.SensorSpec`); with ``--undo-ac-coupling`` the
+analysis first divides it out (:func:`features.preprocess.undo_ac_coupling`, what
+``--sensor-highpass-hz`` does to a CSV file in ``python -m features ssi`` and
+``evaluate.py --csv``).
 
     python benchmarks/ssi_accuracy.py [--seeds 100] [--first-seed 0] [--durations 120 60 30]
         [--inputs road] [--speed-kmh 40] [--body-block-rows-s 0.8] [--body-lag-offset-s 0]
+        [--sensor-highpass-hz 0 [--undo-ac-coupling]]
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
 
 from features.analysis import analyse
-from features.preprocess import BODY, DEFAULT_BANDS
+from features.preprocess import BODY, DEFAULT_BANDS, undo_ac_coupling
 from features.stabilization import mac
 from generator import RoadSpec, modes_by_label, presets, simulate_drive
 from generator.model import state_space
@@ -70,7 +76,13 @@ def main() -> None:
     parser.add_argument("--speed-kmh", type=float, default=40.0)
     parser.add_argument("--body-block-rows-s", type=float, default=BODY.block_rows_s)
     parser.add_argument("--body-lag-offset-s", type=float, default=BODY.lag_offset_s)
+    parser.add_argument("--sensor-highpass-hz", type=float, default=0.0)
+    parser.add_argument("--undo-ac-coupling", action="store_true")
     args = parser.parse_args()
+    if args.sensor_highpass_hz and args.inputs != "road":
+        parser.error("--sensor-highpass-hz needs --inputs road")
+    if args.undo_ac_coupling and not args.sensor_highpass_hz:
+        parser.error("--undo-ac-coupling needs --sensor-highpass-hz")
     rows = round(args.body_block_rows_s * BODY.fs_hz)  # as Band.block_rows()
     body = replace(
         BODY,
@@ -81,6 +93,9 @@ def main() -> None:
     bands = (body, *(b for b in DEFAULT_BANDS if b is not BODY))
     ref = modes_by_label(presets.paper())
     setup = f"{args.inputs} inputs, {args.speed_kmh:g} km/h, class B, 200 Hz, 1 % noise"
+    if args.sensor_highpass_hz:
+        setup += f", sensors AC-coupled at {args.sensor_highpass_hz:g} Hz"
+        setup += " (divided out)" if args.undo_ac_coupling else ""
     print(f"SSI-{args.method}, paper preset, {setup}, body block rows {body.block_rows_s:g} s")
     print("errors: median absolute (signed) relative error vs the model's damped poles")
     for duration in args.durations:
@@ -92,8 +107,11 @@ def main() -> None:
                     speed_kmh=args.speed_kmh,
                     duration_s=duration,
                     noise=0.01,
+                    highpass_hz=args.sensor_highpass_hz,
                     seed=seed,
                 ).acc
+                if args.undo_ac_coupling:
+                    acc = undo_ac_coupling(acc, FS, args.sensor_highpass_hz)
             else:
                 acc = independent_inputs_drive(seed, duration, args.speed_kmh)
             analysis = analyse(acc, FS, method=args.method, bands=bands)

@@ -10,8 +10,11 @@ from pathlib import Path
 
 from features.analysis import Analysis, analyse
 from features.cli_support import (
+    CORRECTED,
+    SENSOR_HIGHPASS_HELP,
     ArgumentParser,
     UsageError,
+    corner_hz,
     output_folder,
     run_main,
     warn,
@@ -36,6 +39,12 @@ def _parser() -> ArgumentParser:
     ssi.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ssi.add_argument("--plot-dir", help="write stabilization.png and mode_shapes.png here")
     ssi.add_argument("--fs", type=float, help="sample rate (Hz) of a CSV without a time column")
+    ssi.add_argument(
+        "--sensor-highpass-hz",
+        type=corner_hz,
+        default=0.0,
+        help=SENSOR_HIGHPASS_HELP + CORRECTED,
+    )
     _study_parser(sub)
     return parser
 
@@ -118,7 +127,9 @@ def _print_table(analysis: Analysis) -> None:
 def _ssi(args) -> int:
     if args.plot_dir:
         output_folder(args.plot_dir, "--plot-dir", ("stabilization.png", "mode_shapes.png"))
-    recording = read_recording(args.recording, fs_hz=args.fs)
+    recording = read_recording(
+        args.recording, fs_hz=args.fs, sensor_highpass_hz=args.sensor_highpass_hz
+    )
     for warning in recording.warnings:
         warn(recording.source, warning)
     try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -98,6 +99,26 @@ def whole_number(minimum: int) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def corner_hz(text: str) -> float:
+    """An ``argparse`` type for ``--sensor-highpass-hz``: a finite frequency >= 0 (Hz)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of Hz") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(
+            f"must be a frequency >= 0 Hz (0: sensors flat to DC), got {text}"
+        )
+    return value
+
+
+SENSOR_HIGHPASS_HELP = (
+    "corner of the sensors' AC coupling, a first-order high-pass (Hz; about 0.5 for "
+    "piezoelectric accelerometers; 0: flat to DC)"
+)
+CORRECTED = "; divided out of each record before the analysis"
 
 
 def _writable_folder(folder: Path, option: str, path: str) -> None:

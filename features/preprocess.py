@@ -616,6 +616,51 @@ def remove_trend(acc: np.ndarray) -> np.ndarray:
     return centred - np.outer(t, slope)
 
 
+AC_FLOOR = 0.2
+"""Below ``AC_FLOOR * corner_hz`` :func:`undo_ac_coupling` fades out (-)."""
+
+
+def undo_ac_coupling(acc: np.ndarray, fs_hz: float, corner_hz: float) -> np.ndarray:
+    """Divide a first-order AC coupling out of a record: the response of flat sensors.
+
+    AC-coupled (e.g. piezoelectric) accelerometers measure ``H(f) = (j f / f_c) /
+    (1 + j f / f_c)`` times the acceleration (:class:`generator.SensorSpec`), which
+    near ``f_c = 0.5`` Hz lowers and advances the body modes. The record's spectrum
+    is multiplied by ``1 / H = 1 + f_c / (j f)`` down to ``2 AC_FLOOR f_c`` (0.2 Hz
+    for 0.5 Hz sensors), then faded to zero by a raised cosine over the octave below:
+    there the inverse's gain ``sqrt(1 + (f_c / f)^2)`` (5 at ``f_c / 5``) would lift
+    drift and the leakage of the record's ends, and a car's body accelerations hold
+    almost nothing. The record is detrended first and treated as one period (FFT).
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n, l)
+        Accelerations measured by the AC-coupled sensors (m/s^2).
+    fs_hz : float
+        Sample rate (Hz).
+    corner_hz : float
+        The sensors' corner frequency ``f_c`` (Hz), positive and below ``fs_hz / 2``.
+
+    Returns
+    -------
+    ndarray, shape (n, l)
+        Accelerations as flat sensors would have measured them above ``2 AC_FLOOR
+        f_c`` (m/s^2), float64.
+    """
+    if not (np.isfinite(corner_hz) and 0 < corner_hz < fs_hz / 2):
+        raise IdentificationError(
+            f"the sensors' AC-coupling corner must lie in (0, fs / 2) = (0, {fs_hz / 2:g}) Hz, "
+            f"got {corner_hz}"
+        )
+    acc = remove_trend(acc)
+    f = np.fft.rfftfreq(acc.shape[0], 1.0 / fs_hz)
+    floor = AC_FLOOR * corner_hz
+    fade = 0.5 - 0.5 * np.cos(np.pi * np.clip(f / floor - 1.0, 0.0, 1.0))
+    inverse = np.zeros(f.size, complex)
+    inverse[1:] = (1.0 + corner_hz / (1j * f[1:])) * fade[1:]
+    return np.fft.irfft(np.fft.rfft(acc, axis=0) * inverse[:, None], n=acc.shape[0], axis=0)
+
+
 def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
     """Integers ``(up, down)`` with ``fs_in_hz * up / down == fs_out_hz``.
 

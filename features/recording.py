@@ -33,8 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from features.errors import RecordingError
+from features.errors import IdentificationError, RecordingError
 from features.io import atomic_path, existing_file
+from features.preprocess import undo_ac_coupling
 
 CHANNELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 MIN_DURATION_S = 28.0
@@ -281,6 +282,7 @@ def read_recording(
     units: str = "m/s2",
     scale: dict[str, float] | None = None,
     validate: bool = True,
+    sensor_highpass_hz: float = 0.0,
 ) -> Recording:
     """Read a recording file (see the module docstring for the format).
 
@@ -296,6 +298,10 @@ def read_recording(
         Per-channel factors (e.g. sensor sensitivities), applied after ``units``.
     validate : bool
         Run :meth:`Recording.validate` on the result.
+    sensor_highpass_hz : float
+        Corner of the sensors' first-order AC coupling (Hz), divided out after
+        ``scale`` (:func:`features.preprocess.undo_ac_coupling`); 0 (the default)
+        reads the record as flat sensors measured it.
 
     Returns
     -------
@@ -350,6 +356,11 @@ def read_recording(
     acc = acc * UNITS[units]
     for name, factor in (scale or {}).items():
         acc[:, CHANNELS.index(name)] *= factor
+    if sensor_highpass_hz:
+        try:
+            acc = undo_ac_coupling(acc, rate, sensor_highpass_hz)
+        except IdentificationError as exc:
+            raise RecordingError(f"{path}: {exc}") from None
     recording = Recording(acc=acc, fs_hz=rate, source=str(path), warnings=tuple(warnings))
     if validate:
         recording.validate()

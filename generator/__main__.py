@@ -52,6 +52,12 @@ def _parser() -> ArgumentParser:
     sim.add_argument("--duration-s", type=float, default=120.0)
     sim.add_argument("--fs", type=float, default=200.0, help="sample rate (Hz)")
     sim.add_argument("--noise", type=float, default=0.0, help="noise std / channel RMS")
+    sim.add_argument(
+        "--sensor-highpass-hz",
+        type=float,
+        default=0.0,
+        help="corner of the sensors' AC coupling, first-order high-pass (Hz); 0: flat to DC",
+    )
     sim.add_argument("--seed", type=whole_number(0), default=0)
     sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
 
@@ -73,6 +79,12 @@ def _parser() -> ArgumentParser:
         metavar=("LO", "HI"),
         help="draw each episode's car from cars LO..HI-1 of the preset's pool "
         "(train.py's default splits: 0 50); default: the preset's car itself",
+    )
+    data.add_argument(
+        "--sensor-highpass-hz",
+        type=float,
+        default=0.0,
+        help="corner of the sensors' AC coupling, first-order high-pass (Hz); 0: flat to DC",
     )
     data.add_argument("--backend", choices=("local", "dask"), default="local")
     data.add_argument("--scheduler", help="address of a running Dask scheduler")
@@ -107,6 +119,7 @@ def _simulate(args) -> int:
         duration_s=args.duration_s,
         fs_hz=args.fs,
         noise=args.noise,
+        highpass_hz=args.sensor_highpass_hz,
         seed=args.seed,
     )
     write_recording(Recording(acc=drive.acc, fs_hz=drive.fs_hz), args.out)
@@ -128,7 +141,10 @@ def _dataset(args) -> int:
         fs_hz=args.fs,
         store=args.store,
         preset=args.preset,
-        ranges=ScenarioRanges(car_ids=None if args.car_ids is None else tuple(args.car_ids)),
+        ranges=ScenarioRanges(
+            car_ids=None if args.car_ids is None else tuple(args.car_ids),
+            sensor_highpass_hz=args.sensor_highpass_hz,
+        ),
     )
     output_file(args.out, "--out")
     if args.scheduler and args.backend != "dask":

@@ -23,7 +23,8 @@ episode_seed          (N,) uint64           seed of the episode's reset
 <scenario fields>     (N,) or (N, 4)        speed_kmh, road_class, payload_kg, noise,
                                             gain, spring_factor, damper_factor,
                                             unsprung_factor, tyre_deflation_pct,
-                                            car_id (-1: the base car)
+                                            car_id (-1: the base car),
+                                            sensor_highpass_hz (0: flat to DC)
 meta                  () str                JSON: generator version, code fingerprint
                                             (:func:`code_fingerprint`), full config,
                                             master seed, feature schema, classes
@@ -50,7 +51,7 @@ from features.vector import SCHEMA, FeatureSchema, extract_features
 from features.workers import prepare_worker
 from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
-from generator.simulate import MAX_DRIVE_SAMPLES
+from generator.simulate import MAX_DRIVE_SAMPLES, SensorSpec
 
 STORES = ("features", "raw", "both")
 DASK_WORKER_WAIT_S = 30.0
@@ -71,6 +72,7 @@ _SCENARIO_COLUMNS = (
     "unsprung_factor",
     "tyre_deflation_pct",
     "car_id",
+    "sensor_highpass_hz",
 )
 
 
@@ -132,6 +134,7 @@ class DatasetConfig:
             )
         if self.store != "raw":
             check_feature_window(self.duration_s, self.fs_hz)
+        SensorSpec(fs_hz=self.fs_hz, highpass_hz=self.ranges.sensor_highpass_hz)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON view."""

@@ -13,7 +13,7 @@ from generator import presets
 from generator.dataset import check_feature_window
 from generator.params import CORNERS, ParameterError, VehicleParams
 from generator.scenario import FAULT_CLASSES, Scenario, ScenarioRanges, draw_scenario
-from generator.simulate import simulate_drives
+from generator.simulate import SensorSpec, simulate_drives
 
 ACC_BOUND = 100.0
 """Bound of the raw observation (m/s^2): 10 g, far beyond any body acceleration."""
@@ -79,6 +79,10 @@ class TyreFaultEnv(gym.Env):
     road realisation                  random phases                       -
     ================================  ==================================  ========
 
+    Fixed for every drive (not drawn): the sensors' AC-coupling corner
+    ``sensor_highpass_hz``, 0 (flat to DC) by default; piezoelectric sensors like
+    the paper's roll off near 0.5 Hz.
+
     ## Arguments
     ``preset`` or ``vehicle``: the base car (``paper`` by default). ``ranges``: a
     :class:`~generator.scenario.ScenarioRanges` (or its fields as keyword
@@ -114,6 +118,8 @@ class TyreFaultEnv(gym.Env):
         self.ranges = (
             base if not range_overrides else ScenarioRanges(**{**base.__dict__, **range_overrides})
         )
+        # A sensor corner at or above Nyquist is refused here rather than at reset.
+        SensorSpec(fs_hz=fs_hz, highpass_hz=self.ranges.sensor_highpass_hz)
         self.duration_s = float(duration_s)
         self.fs_hz = float(fs_hz)
         self.observation_mode = observation

@@ -54,6 +54,10 @@ class ScenarioRanges:
         How much the cars of a pool differ from the base car: masses, inertias,
         springs, dampers and tyre stiffness each scaled by a factor within +- this
         (%), fixed per car id.
+    sensor_highpass_hz : float
+        Corner of the sensors' AC coupling in every drive (Hz; 0: flat to DC, see
+        :class:`~generator.simulate.SensorSpec`). Not drawn (a fleet's sensors are
+        one model), so it leaves every other draw as it was.
     """
 
     healthy_share: float = 0.2
@@ -67,6 +71,7 @@ class ScenarioRanges:
     gain_error_pct: float = 3.0
     car_ids: tuple[int, int] | None = None
     car_spread_pct: float = 10.0
+    sensor_highpass_hz: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.healthy_share <= 1.0:
@@ -93,6 +98,11 @@ class ScenarioRanges:
         for name in ("healthy_scatter_pct", "tolerance_pct", "gain_error_pct", "car_spread_pct"):
             if not 0 <= getattr(self, name) < 50:
                 raise ParameterError(f"{name} must lie in [0, 50), got {getattr(self, name)}")
+        if not (np.isfinite(self.sensor_highpass_hz) and self.sensor_highpass_hz >= 0):
+            raise ParameterError(
+                f"sensor_highpass_hz must be >= 0 (0: sensors flat to DC), got "
+                f"{self.sensor_highpass_hz}"
+            )
 
 
 def ranges_from_dict(data: Mapping[str, object]) -> ScenarioRanges:
@@ -130,6 +140,8 @@ class Scenario:
         Car of the pool (-1: the base car itself).
     car_spread_pct : float
         Spread of the pool the car comes from (%).
+    sensor_highpass_hz : float
+        Corner of the sensors' AC coupling (Hz; 0: flat to DC).
     """
 
     wheel: str
@@ -145,6 +157,7 @@ class Scenario:
     gain: tuple[float, float, float, float]
     car_id: int = -1
     car_spread_pct: float = 0.0
+    sensor_highpass_hz: float = 0.0
 
     @property
     def label(self) -> int:
@@ -175,7 +188,9 @@ class Scenario:
 
     def sensors(self, fs_hz: float) -> SensorSpec:
         """Sensor model at ``fs_hz``."""
-        return SensorSpec(fs_hz=fs_hz, noise=self.noise, gain=self.gain)
+        return SensorSpec(
+            fs_hz=fs_hz, noise=self.noise, gain=self.gain, highpass_hz=self.sensor_highpass_hz
+        )
 
     def pressures_bar(self, base: VehicleParams) -> tuple[float, ...]:
         """Inflation pressure of each tyre (bar)."""
@@ -268,6 +283,7 @@ def draw_scenario(
         "noise": float(rng.uniform(*r.noise)),
         "gain": quad(1 - r.gain_error_pct / 100, 1 + r.gain_error_pct / 100),
         "car_id": -1 if r.car_ids is None else int(rng.integers(*r.car_ids)),
+        "sensor_highpass_hz": r.sensor_highpass_hz,
     }
     draws.update(pinned)
     if "car_spread_pct" not in pinned:
@@ -284,7 +300,14 @@ def draw_scenario(
         tyres = list(draws["tyre_deflation_pct"])  # type: ignore[arg-type]
         tyres[CORNERS.index(str(draws["wheel"]))] = float(draws["deflation_pct"])  # type: ignore[arg-type]
         draws["tyre_deflation_pct"] = tuple(tyres)
-    for name in ("speed_kmh", "payload_kg", "noise", "deflation_pct", "car_spread_pct"):
+    for name in (
+        "speed_kmh",
+        "payload_kg",
+        "noise",
+        "deflation_pct",
+        "car_spread_pct",
+        "sensor_highpass_hz",
+    ):
         draws[name] = float(draws[name])  # type: ignore[arg-type]
     draws["car_id"] = int(draws["car_id"])  # type: ignore[arg-type]
     draws["road_class"] = str(draws["road_class"]).upper()

@@ -215,11 +215,17 @@ class SensorSpec:
         accuracy targets.
     gain : 4-tuple of float
         Per-channel gain (-), 1 for a perfectly calibrated sensor.
+    highpass_hz : float
+        Corner of the sensors' AC coupling, a first-order high-pass ``H(f) = j f /
+        f_c / (1 + j f / f_c)`` (Hz); 0 (the default) makes them flat down to DC.
+        Piezoelectric accelerometers like the paper's roll off near 0.5 Hz
+        (``shared/reference/facts.md``), next to the body modes.
     """
 
     fs_hz: float = 200.0
     noise: float = 0.0
     gain: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    highpass_hz: float = 0.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fs_hz) and self.fs_hz > 0):
@@ -231,6 +237,20 @@ class SensorSpec:
             )
         if len(self.gain) != 4 or not all(np.isfinite(g) and g > 0 for g in self.gain):
             raise ParameterError(f"gain needs 4 positive values, got {self.gain}")
+        if not (np.isfinite(self.highpass_hz) and 0 <= self.highpass_hz < self.fs_hz / 2):
+            raise ParameterError(
+                f"highpass_hz must lie in [0, fs_hz / 2) (0: sensors flat to DC), got "
+                f"{self.highpass_hz} at fs_hz {self.fs_hz}"
+            )
+
+    def response(self, f_hz: np.ndarray) -> np.ndarray:
+        """Complex frequency response of the four sensors, shape (4, len(f_hz)) (-)."""
+        f = np.asarray(f_hz, dtype=float)
+        coupling = np.ones(f.shape, complex)
+        if self.highpass_hz > 0:
+            jf = 1j * f / self.highpass_hz
+            coupling = jf / (1.0 + jf)
+        return np.asarray(self.gain, dtype=float)[:, None] * coupling[None, :]
 
 
 @dataclass(frozen=True)
@@ -241,7 +261,7 @@ class Drive:
     ----------
     acc : ndarray, shape (n, 4)
         Measured body-corner vertical accelerations (m/s^2), fl, fr, rl, rr,
-        sensor gain and noise included.
+        sensor response (gain, AC coupling) and noise included.
     fs_hz : float
         Sample rate (Hz).
     outputs : dict of str to ndarray (n, 4)
@@ -315,7 +335,7 @@ def simulate_drives(
     road : RoadSpec, optional
         Road class and speed (class B at 40 km/h by default).
     sensors : SensorSpec, optional
-        Sample rate, noise and gains (200 Hz, noise-free by default).
+        Sample rate, noise, gains and AC coupling (200 Hz, ideal sensors by default).
     duration_s : float
         Length of each drive (s).
     outputs : tuple of str
@@ -352,12 +372,12 @@ def simulate_drives(
     h = transfer_function(state_space(params, outputs=names, inputs="road_disp"), f)
     # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
     g = np.matmul(h, weights).transpose(2, 1, 0)  # (2, p, nf)
-    gain = np.asarray(sensors.gain)[:, None]
+    response = sensors.response(f)
     drives = []
     for first in range(0, n_drives, _CHUNK):
         phasors = draw_phasors(rng, min(_CHUNK, n_drives - first), n)
         spectra = g[0] * phasors[:, 0, None] + g[1] * phasors[:, 1, None]  # (chunk, p, nf)
-        measured = spectra[:, :4] * gain
+        measured = spectra[:, :4] * response
         if sensors.noise > 0:
             measured += _noise_spectra(rng, measured, sensors.noise, n)
         acc = np.fft.irfft(measured, n=n, axis=-1)
@@ -389,6 +409,7 @@ def simulate_drive(
     fs_hz: float = 200.0,
     noise: float = 0.0,
     gain: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+    highpass_hz: float = 0.0,
     outputs: tuple[str, ...] = (),
     seed: int | np.random.Generator = 0,
 ) -> Drive:
@@ -401,7 +422,7 @@ def simulate_drive(
         params,
         1,
         road=RoadSpec(road_class=road_class, speed_kmh=speed_kmh),
-        sensors=SensorSpec(fs_hz=fs_hz, noise=noise, gain=gain),
+        sensors=SensorSpec(fs_hz=fs_hz, noise=noise, gain=gain, highpass_hz=highpass_hz),
         duration_s=duration_s,
         outputs=outputs,
         seed=seed,

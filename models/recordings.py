@@ -215,7 +215,11 @@ def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
     for path in args.csv:
         try:
             recording = read_recording(
-                path, fs_hz=args.fs, units=args.units, scale=args.scale_factors
+                path,
+                fs_hz=args.fs,
+                units=args.units,
+                scale=args.scale_factors,
+                sensor_highpass_hz=args.sensor_highpass_hz,
             )
             results.append(diagnose(recording, predictor, model))
         except (FeaturesError, OSError) as exc:

@@ -404,3 +404,24 @@ def test_verdict_follows_the_predictors_rule_not_the_most_probable_class():
     two = np.array([[0.1, 0.6, 0.3, 0.0, 0.0], [0.1, 0.3, 0.5, 0.1, 0.0]])
     assert majority(np.array([1, 2]), two) == 1  # a tie: fl has the larger mean
     assert majority(np.array([2, 2, 1]), np.vstack([two, two[:1]])) == 2
+
+
+def test_ac_coupled_sensors_are_divided_out_with_their_corner(model_path, clean, tmp_path):
+    # The clean drive again, measured by 0.5 Hz AC-coupled sensors. The coupling takes
+    # about 2 points off the bounce's energy share (the paper's fault signal); with the
+    # sensors' corner given, the share is the flat sensors' within 0.2 points (the
+    # correction leaves 0.5 % of the RMS, below 0.2 Hz: test_recording.py).
+    drive = simulate_drive(
+        presets.paper().with_deflation(fr=30), duration_s=45, noise=0.01, highpass_hz=0.5, seed=2
+    )
+    coupled = tmp_path / "coupled.csv"
+    write_recording(Recording(acc=drive.acc, fs_hz=200.0), coupled)
+
+    def bounce_share(path, extra=()):
+        result, out = _predict(model_path, path, extra=extra)
+        assert result.returncode == 0, result.stderr
+        return next(m["energy_pct"] for m in out[0]["modes"] if m["label"] == "bounce")
+
+    flat = bounce_share(clean)
+    assert bounce_share(coupled) < flat - 1.0
+    assert bounce_share(coupled, ("--sensor-highpass-hz", "0.5")) == pytest.approx(flat, abs=0.2)

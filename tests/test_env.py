@@ -115,6 +115,20 @@ def test_randomised_ranges_are_constructor_arguments():
         assert info["speed_kmh"] == 50.0 and info["road_class"] == "C" and info["wheel"] == "none"
 
 
+def test_ac_coupled_sensors_change_the_window_and_no_draw():
+    # The sensors' AC-coupling corner is fixed, not drawn: the same seed gives the
+    # same scenario (and road) with flat and AC-coupled sensors, and only the window
+    # differs, by the high-pass (tested against lsim in test_simulate.py).
+    flat, flat_info = TyreFaultEnv(duration_s=2.0).reset(seed=3)
+    coupled, info = TyreFaultEnv(duration_s=2.0, sensor_highpass_hz=0.5).reset(seed=3)
+    assert flat_info["sensor_highpass_hz"] == 0.0 and info["sensor_highpass_hz"] == 0.5
+    assert {**info, "sensor_highpass_hz": 0.0} == flat_info
+    assert not np.allclose(coupled, flat, atol=1e-3)
+    assert np.std(coupled) < np.std(flat)
+    with pytest.raises(ParameterError, match="highpass_hz"):
+        TyreFaultEnv(duration_s=2.0, fs_hz=200.0, sensor_highpass_hz=100.0)
+
+
 def test_each_car_of_the_pool_is_its_own_vehicle():
     # Same seed, same draws: only the pinned car differs, so the windows must differ,
     # and the base car (-1) must be the preset itself.
@@ -324,8 +338,10 @@ def test_online_episode_refuses_a_pinned_deflation():
         env.reset(seed=0, options={"wheel": "fl", "deflation_pct": 30.0})
 
 
-def test_stable_baselines3_trains_ppo_and_round_trips(tmp_path):
+def test_stable_baselines3_trains_ppo_and_round_trips(tmp_path, monkeypatch):
     sb3 = pytest.importorskip("stable_baselines3")
+    # Without a log folder SB3 makes an empty SB3-<time> folder in the system's temp.
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3-log"))
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     env = TyreFaultEnv(duration_s=40.0, observation="features")

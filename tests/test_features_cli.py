@@ -60,6 +60,11 @@ def test_bad_input_is_one_line(cli, tmp_path):
     lines[5] = ",".join([time, "1e200", *values[1:]])
     huge.write_text("\n".join(lines) + "\n")
     assert_one_line_error(cli("-m", "features", "ssi", str(huge)), "huge.csv", "--units")
+    for corner in ("-1", "nan", "fast"):
+        result = cli("-m", "features", "ssi", str(path), "--sensor-highpass-hz", corner)
+        assert_one_line_error(result, "--sensor-highpass-hz", corner)
+    result = cli("-m", "features", "ssi", str(path), "--sensor-highpass-hz", "150")
+    assert_one_line_error(result, "drive.csv", "AC-coupling corner", "(0, 100) Hz")
     plot_dir_is_a_file = tmp_path / "plots"
     plot_dir_is_a_file.write_text("x")
     result = cli("-m", "features", "ssi", str(path), "--plot-dir", str(plot_dir_is_a_file))

@@ -11,7 +11,7 @@ from conftest import assert_one_line_error
 from features.analysis import analyse
 from features.errors import IdentificationError, RecordingError
 from features.identify import identify, min_duration_s
-from features.preprocess import BODY, DEFAULT_BANDS, ROLL
+from features.preprocess import BODY, DEFAULT_BANDS, ROLL, remove_trend, undo_ac_coupling
 from features.recording import MIN_DURATION_S, Recording, read_recording, write_recording
 from generator import presets, simulate_drive
 
@@ -199,3 +199,37 @@ def test_the_wheel_bands_high_pass_is_the_butterworth_of_its_docstring(fs_hz):
     tone = np.sin(2 * np.pi * 2.0 * t)[:, None] * np.ones(4)
     out = band_signal(tone, fs_hz, WHEEL)[-2000:, 0]  # steady state
     assert np.sqrt(2 * np.mean(out**2)) == pytest.approx(gain, rel=0.02)
+
+
+def test_dividing_out_the_ac_coupling_gives_back_the_flat_sensors_record(tmp_path):
+    # The same drive measured by flat and by 0.5 Hz AC-coupled sensors: divided out,
+    # the coupled record is the flat one up to what lies below the 0.2 Hz fade (0.45-
+    # 0.53 % of the RMS on four drives; 20 % as measured). The paper's fault signal,
+    # the bounce's energy share, falls from 10.0 to 7.6 % through the coupling and
+    # comes back within 0.1 points (10.06 %); the bounce frequency within 0.1 %.
+    flat = simulate_drive(presets.paper(), duration_s=120, noise=0.01, seed=0).acc
+    coupled = simulate_drive(
+        presets.paper(), duration_s=120, noise=0.01, highpass_hz=0.5, seed=0
+    ).acc
+    undone = undo_ac_coupling(coupled, 200.0, 0.5)
+    scale = np.std(remove_trend(flat))
+    assert np.std(undone - remove_trend(flat)) < 0.01 * scale
+    assert np.std(remove_trend(coupled) - remove_trend(flat)) > 0.15 * scale
+    bounce = [analyse(x, 200.0).by_label()["bounce"] for x in (flat, coupled, undone)]
+    assert bounce[1].energy_pct < bounce[0].energy_pct - 1.5
+    assert bounce[2].energy_pct == pytest.approx(bounce[0].energy_pct, abs=0.2)
+    assert bounce[2].f_hz == pytest.approx(bounce[0].f_hz, rel=2e-3)
+    # Reading the file with the sensors' corner does the same.
+    write_recording(Recording(acc=coupled, fs_hz=200.0), tmp_path / "coupled.csv")
+    read = read_recording(tmp_path / "coupled.csv", sensor_highpass_hz=0.5)
+    np.testing.assert_allclose(read.acc, undone, rtol=0, atol=1e-7 * scale)
+
+
+@pytest.mark.parametrize("corner_hz", [0.0, -0.5, 100.0, np.inf])
+def test_an_ac_coupling_corner_outside_the_band_is_refused(tmp_path, corner_hz):
+    with pytest.raises(IdentificationError, match="AC-coupling corner"):
+        undo_ac_coupling(np.ones((2000, 4)), 200.0, corner_hz)
+    if corner_hz:
+        write_recording(_recording(), tmp_path / "r.csv")
+        with pytest.raises(RecordingError, match=r"r\.csv: the sensors' AC-coupling corner"):
+            read_recording(tmp_path / "r.csv", sensor_highpass_hz=corner_hz)

@@ -199,6 +199,34 @@ def test_noise_and_gain_are_applied_per_channel():
     np.testing.assert_allclose(ratio, 0.1, rtol=0.05)
 
 
+def test_ac_coupling_is_a_first_order_high_pass_in_steady_state():
+    # Reference: scipy's lsim of s / (s + 2 pi f_c) driven by three periods of the
+    # flat sensors' drive (the simulated drive is periodic), resampled 8x by
+    # scipy.signal.resample (exact for a periodic band-limited record) so that lsim's
+    # linear interpolation between samples errs by under 1e-4 of the RMS (at 200 Hz
+    # it errs by 2e-3). The last period is the steady state: after two periods of
+    # 10 s the transient has decayed by e^-63.
+    params, fc, up = presets.paper(), 0.5, 8
+    flat = simulate_drive(params, duration_s=10, seed=4).acc
+    coupled = simulate_drive(params, duration_s=10, highpass_hz=fc, seed=4).acc
+    n = flat.shape[0]
+    t = np.arange(3 * n * up) / (FS * up)
+    for k in range(4):
+        x = np.tile(scipy.signal.resample(flat[:, k], n * up), 3)
+        hp = ([1.0, 0.0], [1.0, 2 * np.pi * fc])
+        ref = scipy.signal.lsim(hp, x, t, interp=True)[1][-n * up :: up]
+        rms = np.sqrt(np.mean(flat[:, k] ** 2))
+        np.testing.assert_allclose(coupled[:, k], ref, atol=1e-4 * rms)
+    # The body band loses about a tenth of its amplitude at the 1.1 Hz bounce.
+    assert 0.7 < np.std(coupled) / np.std(flat) < 0.99
+
+
+@pytest.mark.parametrize("highpass_hz", [-0.1, np.nan, 100.0])
+def test_ac_coupling_corner_must_lie_below_nyquist(highpass_hz):
+    with pytest.raises(ParameterError, match="highpass_hz"):
+        SensorSpec(fs_hz=200.0, highpass_hz=highpass_hz)
+
+
 def test_rear_wheels_follow_front_track_delayed_by_wheelbase_over_speed():
     params = presets.paper()
     speed = 36.0  # 10 m/s: the 2.8 m wheelbase is 0.28 s = 56 samples
