@@ -22,12 +22,15 @@ from features.cli_support import (
 )
 from features.errors import FeaturesError, IdentificationError
 from features.plots import plot_mode_shapes
-from features.recording import CHANNELS, read_recording
+from features.preprocess import rate_fits_bands
+from features.recording import CHANNELS, read_recording, resample
 from features.ssi import METHODS
 from features.stabilization import plot_stabilization
 
 PROG = "python -m features"
 ERRORS = (FeaturesError, OSError)  # user-input errors: one line each
+RESAMPLED_FS_HZ = 200.0
+"""A record at a rate no band's rate is a small ratio of (333.3 Hz) is analysed at this one."""
 
 
 def _parser() -> ArgumentParser:
@@ -132,8 +135,12 @@ def _ssi(args) -> int:
     )
     for warning in recording.warnings:
         warn(recording.source, warning)
+    acc, fs_hz = recording.acc, recording.fs_hz
+    if not rate_fits_bands(fs_hz):
+        acc, fs_hz = resample(recording, RESAMPLED_FS_HZ), RESAMPLED_FS_HZ
+        warn(recording.source, f"resampled from {recording.fs_hz:g} Hz to {fs_hz:g} Hz")
     try:
-        analysis = analyse(recording.acc, recording.fs_hz, method=args.method)
+        analysis = analyse(acc, fs_hz, method=args.method)
     except IdentificationError as exc:
         raise IdentificationError(f"{recording.source}: {exc}") from None
     if args.plot_dir:

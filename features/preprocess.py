@@ -678,6 +678,17 @@ def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
     return ratio.numerator, ratio.denominator
 
 
+def rate_fits_bands(fs_hz: float, bands: tuple[Band, ...] = DEFAULT_BANDS) -> bool:
+    """Whether :func:`band_signal` can bring a record at ``fs_hz`` to every band's rate
+    (:func:`resampling_ratio`)."""
+    try:
+        for band in bands:
+            resampling_ratio(fs_hz, band.fs_hz)
+    except IdentificationError:
+        return False
+    return True
+
+
 def anti_alias_fir(fs_in_hz: float, band: Band) -> np.ndarray:
     """Kaiser-window FIR low-pass used by :func:`band_signal` at the upsampled rate.
 

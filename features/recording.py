@@ -29,9 +29,11 @@ import io
 import os
 import zlib
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import resample_poly
 
 from features.errors import IdentificationError, RecordingError
 from features.io import atomic_path, existing_file
@@ -368,6 +370,36 @@ def read_recording(
     if note:
         recording = dataclasses.replace(recording, warnings=(*recording.warnings, note))
     return recording
+
+
+MAX_RESAMPLING_FACTOR = 100_000
+"""Largest up- or down-sampling integer of :func:`resample` (-): 204.8 kHz to 200 Hz
+is 1/1024, 333.3 Hz to 200 Hz 2000/3333."""
+RESAMPLING_RTOL = 1e-6
+"""Largest relative error of the rate :func:`resample` reaches (-)."""
+
+
+def resample(recording: Recording, fs_hz: float) -> np.ndarray:
+    """The recording's samples at ``fs_hz`` (polyphase, anti-aliased) (m/s^2).
+
+    Raises
+    ------
+    RecordingError
+        If no ratio of integers up to :data:`MAX_RESAMPLING_FACTOR` reaches ``fs_hz``
+        within :data:`RESAMPLING_RTOL`.
+    """
+    if abs(recording.fs_hz - fs_hz) < 1e-9 * fs_hz:
+        return recording.acc
+    ratio = Fraction(fs_hz / recording.fs_hz).limit_denominator(MAX_RESAMPLING_FACTOR)
+    if ratio.numerator > MAX_RESAMPLING_FACTOR or not (
+        ratio > 0 and abs(float(ratio) * recording.fs_hz / fs_hz - 1) <= RESAMPLING_RTOL
+    ):
+        raise RecordingError(
+            f"{recording.source}: cannot resample {recording.fs_hz:g} Hz to {fs_hz:g} Hz "
+            f"by a ratio of integers up to {MAX_RESAMPLING_FACTOR}; resample the record "
+            "to a rate nearer it first"
+        )
+    return resample_poly(recording.acc, ratio.numerator, ratio.denominator, axis=0)
 
 
 def write_recording(recording: Recording, path: str | os.PathLike[str]) -> None:

@@ -18,15 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from fractions import Fraction
 from typing import Any
 
 import numpy as np
-from scipy.signal import resample_poly
 
 from features.analysis import analyse
-from features.errors import FeaturesError, RecordingError
-from features.recording import CHANNELS, Recording, read_recording
+from features.errors import FeaturesError
+from features.recording import CHANNELS, Recording, read_recording, resample
 from features.vector import SCHEMA, feature_vector
 from generator.scenario import FAULT_CLASSES
 
@@ -38,36 +36,6 @@ USUALLY_FOUND = 0.9
 
 GAIN_WARNING = 0.1
 """A sensor whose estimated relative gain is off by more than this fraction gets a warning (-)."""
-
-
-MAX_RESAMPLING_FACTOR = 100_000
-"""Largest up- or down-sampling integer of :func:`resample` (-): 204.8 kHz to 200 Hz
-is 1/1024, 333.3 Hz to 200 Hz 2000/3333."""
-RESAMPLING_RTOL = 1e-6
-"""Largest relative error of the rate :func:`resample` reaches (-)."""
-
-
-def resample(recording: Recording, fs_hz: float) -> np.ndarray:
-    """The recording's samples at ``fs_hz`` (polyphase, anti-aliased).
-
-    Raises
-    ------
-    RecordingError
-        If no ratio of integers up to :data:`MAX_RESAMPLING_FACTOR` reaches ``fs_hz``
-        within :data:`RESAMPLING_RTOL`.
-    """
-    if abs(recording.fs_hz - fs_hz) < 1e-9 * fs_hz:
-        return recording.acc
-    ratio = Fraction(fs_hz / recording.fs_hz).limit_denominator(MAX_RESAMPLING_FACTOR)
-    if ratio.numerator > MAX_RESAMPLING_FACTOR or not (
-        ratio > 0 and abs(float(ratio) * recording.fs_hz / fs_hz - 1) <= RESAMPLING_RTOL
-    ):
-        raise RecordingError(
-            f"{recording.source}: cannot resample {recording.fs_hz:g} Hz to the model's "
-            f"{fs_hz:g} Hz by a ratio of integers up to {MAX_RESAMPLING_FACTOR}; resample "
-            "the record to a rate nearer it first"
-        )
-    return resample_poly(recording.acc, ratio.numerator, ratio.denominator, axis=0)
 
 
 def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:

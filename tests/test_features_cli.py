@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 from conftest import assert_one_line_error
 
 from features.analysis import analyse
@@ -87,3 +88,17 @@ def test_rates_read_from_rounded_time_stamps_and_files_without_time(cli, tmp_pat
     result = cli("-m", "features", "ssi", str(bare), "--fs", "300", "--json")
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["duration_s"] == drive.acc.shape[0] / 300.0
+
+
+def test_a_rate_no_band_can_use_is_resampled_to_200_hz_with_a_warning(cli, tmp_path):
+    # 333.3 Hz is no ratio of small integers of the bands' 10 and 200 Hz; the record is
+    # resampled (2000/3333, as evaluate.py --csv does) and analysed like a 200 Hz one.
+    drive = simulate_drive(presets.paper(), duration_s=60, fs_hz=333.3, noise=0.01, seed=3)
+    path = tmp_path / "daq.csv"
+    write_recording(Recording(acc=drive.acc, fs_hz=333.3), path)
+    result = cli("-m", "features", "ssi", str(path), "--json")
+    assert result.returncode == 0, result.stderr
+    assert "resampled from 333.3 Hz to 200 Hz" in result.stderr
+    out = json.loads(result.stdout)
+    assert out["fs"] == pytest.approx(333.3)
+    assert {"bounce", "wheel_fl", "wheel_rl"} <= {m["label"] for m in out["modes"]}
