@@ -56,7 +56,8 @@ class ThresholdBaseline(BaseEstimator):
     schema_ : FeatureSchema
     """
 
-    classes_ = FAULT_CLASSES
+    classes_ = np.arange(len(FAULT_CLASSES))
+    """The labels :meth:`predict` returns (names: :data:`FAULT_CLASSES`)."""
 
     def _columns(self, X: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         check_is_fitted(self, ("schema_", "reference_"))

@@ -64,7 +64,7 @@ def save_checkpoint(
             "scale": torch.from_numpy(model.standardiser_.scale_.copy()),
         },
         "feature_schema": model.schema_.to_dict(),
-        "classes": list(model.classes_),
+        "classes": list(FAULT_CLASSES),
         "hyperparameters": model.get_params(),
         "alarm_threshold": model.alarm_threshold_,
         "alarm_score": ALARM_SCORE,
@@ -148,7 +148,7 @@ def _rebuild(
     params.pop("device", None)
     model = TyreFaultClassifier(device=device, **params)
     model.schema_ = stored
-    model.classes_ = tuple(payload["classes"])
+    model.classes_ = np.arange(len(FAULT_CLASSES))
     model.n_features_in_ = len(stored.names)
     model.standardiser_ = Standardiser()
     model.standardiser_.mean_ = payload["standardiser"]["mean"].numpy().astype(np.float64)

@@ -173,8 +173,10 @@ class TyreFaultClassifier(BaseEstimator):
 
     Attributes
     ----------
-    classes_ : tuple of str
-        Class names, index = label.
+    classes_ : ndarray of int
+        The labels :meth:`predict` returns, 0 none, 1 fl, 2 fr, 3 rl, 4 rr (the
+        column order of :meth:`predict_proba`); their names are
+        :data:`generator.scenario.FAULT_CLASSES`.
     standardiser_ : Standardiser
         Training statistics.
     net_ : TyreNet
@@ -271,7 +273,7 @@ class TyreFaultClassifier(BaseEstimator):
         val_label, val_deflation = split_targets(y_val)
         self.schema_ = schema
         self.n_features_in_ = len(schema.names)
-        self.classes_ = FAULT_CLASSES
+        self.classes_ = np.arange(len(FAULT_CLASSES))
         self.standardiser_ = Standardiser().fit(X)
         tensors = [
             torch.from_numpy(self.standardiser_.transform(X)),

@@ -14,7 +14,7 @@ from sklearn.base import clone
 
 from features.vector import SCHEMA, FeatureSchema
 from generator.dataset import DatasetConfig, generate, save
-from generator.scenario import ScenarioRanges
+from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from models.baseline import ThresholdBaseline
 from models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
 from models.classifier import TyreFaultClassifier
@@ -249,6 +249,23 @@ def test_predicting_before_fit_or_with_other_features_is_refused():
         with pytest.raises(ValueError, match=f"takes {len(SCHEMA.names)} features"):
             estimator.predict(x[:, :-1])
     assert clone(ThresholdBaseline()).get_params() == {}
+
+
+def test_classes_are_the_labels_predict_returns(tmp_path):
+    # scikit-learn's convention: predict returns values of classes_, and the columns of
+    # predict_proba follow classes_ (what cross_val_predict and the metrics' displays
+    # rely on). Without an alarm threshold the prediction is the most probable class.
+    x, y = _synthetic(n=300)
+    for estimator in (TyreFaultClassifier(max_epochs=20), ThresholdBaseline()):
+        estimator.fit(x, y)
+        np.testing.assert_array_equal(estimator.classes_, np.arange(5))
+        assert set(estimator.predict(x)) <= set(estimator.classes_)
+    model = TyreFaultClassifier(max_epochs=20, false_alarm_budget=None).fit(x, y)
+    best = model.classes_[np.argmax(model.predict_proba(x), axis=1)]
+    np.testing.assert_array_equal(model.predict(x), best)
+    save_checkpoint(model, tmp_path / "m.pt")
+    np.testing.assert_array_equal(load_checkpoint(tmp_path / "m.pt").classes_, np.arange(5))
+    assert torch.load(tmp_path / "m.pt", weights_only=True)["classes"] == list(FAULT_CLASSES)
 
 
 def test_the_standardiser_learns_from_the_training_rows_only():
