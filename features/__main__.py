@@ -30,7 +30,7 @@ from features.stabilization import plot_stabilization
 PROG = "python -m features"
 ERRORS = (FeaturesError, OSError)  # user-input errors: one line each
 RESAMPLED_FS_HZ = 200.0
-"""A record at a rate no band's rate is a small ratio of (333.3 Hz) is analysed at this one."""
+"""Rate (Hz) a record is resampled to when the bands cannot use its own (333.3 Hz)."""
 
 
 def _parser() -> ArgumentParser:

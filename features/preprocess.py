@@ -617,7 +617,8 @@ def remove_trend(acc: np.ndarray) -> np.ndarray:
 
 
 AC_FLOOR = 0.2
-"""Below ``AC_FLOOR * corner_hz`` :func:`undo_ac_coupling` fades out (-)."""
+""":func:`undo_ac_coupling` is zero below ``AC_FLOOR * corner_hz`` and fades in up to
+twice that (-)."""
 
 
 def undo_ac_coupling(acc: np.ndarray, fs_hz: float, corner_hz: float) -> np.ndarray:
@@ -679,8 +680,8 @@ def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
 
 
 def rate_fits_bands(fs_hz: float, bands: tuple[Band, ...] = DEFAULT_BANDS) -> bool:
-    """Whether :func:`band_signal` can bring a record at ``fs_hz`` to every band's rate
-    (:func:`resampling_ratio`)."""
+    """Whether :func:`band_signal` can bring a record at ``fs_hz`` (Hz) to the rate of
+    every one of ``bands`` (:func:`resampling_ratio`)."""
     try:
         for band in bands:
             resampling_ratio(fs_hz, band.fs_hz)

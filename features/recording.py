@@ -302,8 +302,9 @@ def read_recording(
         Run :meth:`Recording.validate` on the result.
     sensor_highpass_hz : float
         Corner of the sensors' first-order AC coupling (Hz), divided out after
-        ``scale`` (:func:`features.preprocess.undo_ac_coupling`); 0 (the default)
-        reads the record as flat sensors measured it.
+        ``scale`` and the validation (:func:`features.preprocess.undo_ac_coupling`:
+        the record comes back detrended, with nothing below ``0.2`` of the corner);
+        0 (the default) reads the record as flat sensors measured it.
 
     Returns
     -------
@@ -314,7 +315,8 @@ def read_recording(
     ------
     RecordingError
         One line naming the file, and the line or column where it can, for anything
-        that does not follow the format.
+        that does not follow the format, and for a sensor corner outside ``(0,
+        fs / 2)``.
     """
     path = existing_file(path, RecordingError)
     if units not in UNITS:
@@ -358,17 +360,18 @@ def read_recording(
     acc = acc * UNITS[units]
     for name, factor in (scale or {}).items():
         acc[:, CHANNELS.index(name)] *= factor
-    if sensor_highpass_hz:
-        try:
-            acc = undo_ac_coupling(acc, rate, sensor_highpass_hz)
-        except IdentificationError as exc:
-            raise RecordingError(f"{path}: {exc}") from None
     recording = Recording(acc=acc, fs_hz=rate, source=str(path), warnings=tuple(warnings))
     if validate:
-        recording.validate()
+        recording.validate()  # as measured: a dead channel is refused before any filtering
     note = _magnitude_warning(acc)
     if note:
         recording = dataclasses.replace(recording, warnings=(*recording.warnings, note))
+    if sensor_highpass_hz:
+        try:
+            flat = undo_ac_coupling(acc, rate, sensor_highpass_hz)
+        except IdentificationError as exc:
+            raise RecordingError(f"{path}: {exc}") from None
+        recording = dataclasses.replace(recording, acc=flat)
     return recording
 
 
@@ -380,7 +383,19 @@ RESAMPLING_RTOL = 1e-6
 
 
 def resample(recording: Recording, fs_hz: float) -> np.ndarray:
-    """The recording's samples at ``fs_hz`` (polyphase, anti-aliased) (m/s^2).
+    """The recording's samples at another rate (polyphase, anti-aliased).
+
+    Parameters
+    ----------
+    recording : Recording
+        The record, at ``recording.fs_hz``.
+    fs_hz : float
+        The rate wanted (Hz).
+
+    Returns
+    -------
+    ndarray, shape (m, 4)
+        Accelerations at ``fs_hz`` (m/s^2); the record itself at its own rate.
 
     Raises
     ------

@@ -7,8 +7,10 @@ import sys
 from collections.abc import Sequence
 
 from features.cli_support import (
+    SENSOR_HIGHPASS_HELP,
     ArgumentParser,
     UsageError,
+    corner_hz,
     output_file,
     parse_corner_values,
     run_main,
@@ -54,9 +56,9 @@ def _parser() -> ArgumentParser:
     sim.add_argument("--noise", type=float, default=0.0, help="noise std / channel RMS")
     sim.add_argument(
         "--sensor-highpass-hz",
-        type=float,
+        type=corner_hz,
         default=0.0,
-        help="corner of the sensors' AC coupling, first-order high-pass (Hz); 0: flat to DC",
+        help=SENSOR_HIGHPASS_HELP,
     )
     sim.add_argument("--seed", type=whole_number(0), default=0)
     sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
@@ -82,9 +84,9 @@ def _parser() -> ArgumentParser:
     )
     data.add_argument(
         "--sensor-highpass-hz",
-        type=float,
+        type=corner_hz,
         default=0.0,
-        help="corner of the sensors' AC coupling, first-order high-pass (Hz); 0: flat to DC",
+        help=SENSOR_HIGHPASS_HELP,
     )
     data.add_argument("--backend", choices=("local", "dask"), default="local")
     data.add_argument("--scheduler", help="address of a running Dask scheduler")
@@ -110,8 +112,17 @@ def _modes(args) -> int:
     return 0
 
 
+def _check_sensor_corner(args) -> None:
+    if args.fs > 0 and not args.sensor_highpass_hz < args.fs / 2:
+        raise UsageError(
+            f"--sensor-highpass-hz {args.sensor_highpass_hz:g} must lie below half the sample "
+            f"rate (--fs {args.fs:g}: {args.fs / 2:g} Hz)"
+        )
+
+
 def _simulate(args) -> int:
     output_file(args.out, "--out")
+    _check_sensor_corner(args)
     drive = simulate_drive(
         _vehicle(args),
         speed_kmh=args.speed_kmh,
@@ -134,6 +145,7 @@ def _dataset(args) -> int:
 
     keep_freed_memory()  # this process does the work with --workers 1
 
+    _check_sensor_corner(args)
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,

@@ -244,7 +244,18 @@ class SensorSpec:
             )
 
     def response(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex frequency response of the four sensors, shape (4, len(f_hz)) (-)."""
+        """Complex frequency response of the four sensors (-): gain times AC coupling.
+
+        Parameters
+        ----------
+        f_hz : ndarray, shape (k,)
+            Frequencies (Hz).
+
+        Returns
+        -------
+        ndarray, shape (4, k), complex
+            Measured over true acceleration, per channel fl, fr, rl, rr.
+        """
         f = np.asarray(f_hz, dtype=float)
         coupling = np.ones(f.shape, complex)
         if self.highpass_hz > 0:

@@ -45,6 +45,8 @@ class ThresholdBaseline(BaseEstimator):
 
     Attributes
     ----------
+    classes_ : ndarray of int
+        The labels :meth:`predict` returns, 0-4 (names: :data:`FAULT_CLASSES`).
     reference_ : dict of str to float
         Healthy median of each wheel-hop frequency (Hz).
     scatter_ : dict of str to float
@@ -55,9 +57,6 @@ class ThresholdBaseline(BaseEstimator):
         Slope and intercept of deflation (%) versus relative frequency drop (-).
     schema_ : FeatureSchema
     """
-
-    classes_ = np.arange(len(FAULT_CLASSES))
-    """The labels :meth:`predict` returns (names: :data:`FAULT_CLASSES`)."""
 
     def _columns(self, X: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         check_is_fitted(self, ("schema_", "reference_"))
@@ -86,6 +85,7 @@ class ThresholdBaseline(BaseEstimator):
         """Learn references on the healthy rows, the threshold and the calibration line."""
         label, deflation = split_targets(y)
         self.schema_ = schema
+        self.classes_ = np.arange(len(FAULT_CLASSES))
         healthy = np.asarray(X, dtype=np.float64)[label == 0]
         if len(healthy) < MIN_HEALTHY_TRAIN:
             raise ValueError(
@@ -191,6 +191,7 @@ class ThresholdBaseline(BaseEstimator):
                 raise KeyError("format")
             self = cls()
             self.schema_ = FeatureSchema.from_dict(data["feature_schema"])
+            self.classes_ = np.arange(len(FAULT_CLASSES))
             self.reference_ = dict(data["reference"])
             self.scatter_ = dict(data["scatter"])
             self.threshold_ = float(data["threshold"])

@@ -148,6 +148,35 @@ def operating_points(label: np.ndarray, deflation: np.ndarray, score: np.ndarray
     return out
 
 
+def confirmed_warnings(labels: np.ndarray, confirm: int) -> list[tuple[int, int]]:
+    """Warnings of a monitor that waits for ``confirm`` consecutive windows to agree.
+
+    Parameters
+    ----------
+    labels : ndarray of int, shape (n,)
+        Per-window diagnoses of one drive in time order (0 none, 1 fl ... 4 rr).
+    confirm : int
+        Consecutive windows that must name the same faulty wheel (at least 1);
+        after a warning the count starts again.
+
+    Returns
+    -------
+    list of (int, int)
+        ``(window, label)`` of every warning, ``window`` the index of the window
+        that completes it.
+    """
+    if confirm < 1:
+        raise ValueError(f"confirm must be at least 1, got {confirm}")
+    warnings, run, previous = [], 0, 0
+    for k, label in enumerate(np.asarray(labels, dtype=int).tolist()):
+        run = run + 1 if label and label == previous else int(label > 0)
+        previous = label
+        if run == confirm:
+            warnings.append((k, label))
+            run, previous = 0, 0
+    return warnings
+
+
 def table(named: dict[str, dict[str, Any]]) -> str:
     """Side-by-side text table of :func:`scores` results, one column per name."""
     rows = [("drives", lambda s: f"{s['n']}")]

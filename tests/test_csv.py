@@ -146,7 +146,7 @@ def test_millisecond_stamps_of_300_hz_are_a_uniform_grid_and_a_gap_in_them_is_fo
 def test_a_daq_rate_is_resampled_by_its_exact_ratio():
     # 204.8 kHz to 200 Hz is 1/1024; a denominator limited to 1000 made it 1/1000 (a
     # 10 Hz tone came out at 9.77 Hz). Rates no ratio of small integers reaches are refused.
-    from models.recordings import resample
+    from features.recording import resample
 
     fs = 204_800.0
     t = np.arange(int(2 * fs)) / fs

@@ -10,9 +10,10 @@ from gymnasium.utils.env_checker import check_env
 
 import generator  # noqa: F401  (registers the environments)
 from features.vector import SCHEMA
-from generator.dataset import shortest_record_s
+from generator.dataset import DatasetConfig, shortest_record_s
 from generator.env import TyreFaultEnv, TyreFaultOnlineEnv
 from generator.params import ParameterError
+from generator.scenario import ScenarioRanges
 
 
 @pytest.mark.parametrize(
@@ -127,6 +128,10 @@ def test_ac_coupled_sensors_change_the_window_and_no_draw():
     assert np.std(coupled) < np.std(flat)
     with pytest.raises(ParameterError, match="highpass_hz"):
         TyreFaultEnv(duration_s=2.0, fs_hz=200.0, sensor_highpass_hz=100.0)
+    with pytest.raises(ParameterError, match="sensor_highpass_hz must be >= 0"):
+        ScenarioRanges(sensor_highpass_hz=-1.0)
+    with pytest.raises(ParameterError, match="highpass_hz"):
+        DatasetConfig(episodes=2, seed=0, ranges=ScenarioRanges(sensor_highpass_hz=150.0))
 
 
 def test_each_car_of_the_pool_is_its_own_vehicle():

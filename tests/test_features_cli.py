@@ -22,6 +22,7 @@ def test_json_output_and_plots(cli, tmp_path):
     plots = tmp_path / "plots"
     result = cli("-m", "features", "ssi", str(path), "--json", "--plot-dir", str(plots))
     assert result.returncode == 0, result.stderr
+    assert "resampled" not in result.stderr  # 200 Hz suits every band
     out = json.loads(result.stdout)
     assert out["fs"] == 200.0 and out["duration_s"] == 60.0
     freqs = [m["f_hz"] for m in out["modes"]]

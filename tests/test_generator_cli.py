@@ -77,7 +77,8 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
         (["simulate", "--out", "x.csv", "--noise", "inf"], ["noise", "must lie in [0, 10]"]),
         (["simulate", "--out", "x.csv", "--noise", "1e308"], ["noise", "must lie in [0, 10]"]),
         (["simulate", "--out", "x.csv", "--seed", str(2**64)], ["--seed", "at most 2^63 - 1"]),
-        (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "-1"], ["highpass_hz", "[0,"]),
+        (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "-1"], ["--sensor-highpass-hz"]),
+        (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "x"], ["--sensor-highpass-hz"]),
         (
             [
                 "dataset",
@@ -90,7 +91,7 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
                 "--sensor-highpass-hz",
                 "150",
             ],
-            ["highpass_hz", "fs_hz / 2"],
+            ["--sensor-highpass-hz 150", "below half the sample rate (--fs 200: 100 Hz)"],
         ),
         (
             ["dataset", "--out", "x.npz", "--seed", "1", "--episodes", "99999999999"],

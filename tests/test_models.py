@@ -18,7 +18,7 @@ from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from models.baseline import ThresholdBaseline
 from models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
 from models.classifier import TyreFaultClassifier
-from models.metrics import alarm_threshold, scores
+from models.metrics import alarm_threshold, confirmed_warnings, scores
 
 
 def _synthetic(n=1000, seed=0):
@@ -87,6 +87,25 @@ def test_classifier_is_a_scikit_learn_estimator():
     assert len(twin.net_.body) == 3  # one Linear-GELU-Dropout layer
     with pytest.raises(ValueError, match="colour"):
         model.set_params(colour=1)
+
+
+@pytest.mark.parametrize(
+    ("labels", "confirm", "warnings"),
+    [
+        ([0, 2, 0, 3], 1, [(1, 2), (3, 3)]),
+        ([0, 2, 3, 3, 3, 3, 0, 1, 1], 2, [(3, 3), (5, 3), (8, 1)]),
+        ([2, 0, 2, 4, 2], 2, []),
+        ([1, 1, 2, 2, 2], 3, [(4, 2)]),
+        ([0, 0, 0], 1, []),
+    ],
+)
+def test_a_warning_needs_consecutive_windows_naming_the_same_wheel(labels, confirm, warnings):
+    assert confirmed_warnings(np.array(labels), confirm) == warnings
+
+
+def test_a_warning_rule_needs_at_least_one_window():
+    with pytest.raises(ValueError, match="confirm"):
+        confirmed_warnings(np.array([1, 1]), 0)
 
 
 @pytest.mark.parametrize(

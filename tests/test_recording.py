@@ -225,6 +225,31 @@ def test_dividing_out_the_ac_coupling_gives_back_the_flat_sensors_record(tmp_pat
     np.testing.assert_allclose(read.acc, undone, rtol=0, atol=1e-7 * scale)
 
 
+def test_ac_coupling_is_divided_out_of_offset_drifting_and_odd_length_records():
+    # A record's offset and linear drift do not enter the correction (the inverse's
+    # gain at low frequencies would spread them); an odd number of samples (12001)
+    # comes back as long, and as close to the flat sensors' record.
+    flat = simulate_drive(presets.paper(), duration_s=60.005, seed=2).acc
+    coupled = simulate_drive(presets.paper(), duration_s=60.005, highpass_hz=0.5, seed=2).acc
+    assert coupled.shape == (12001, 4)
+    undone = undo_ac_coupling(coupled, 200.0, 0.5)
+    assert undone.shape == coupled.shape
+    scale = np.std(flat)
+    assert np.std(undone - remove_trend(flat)) < 0.02 * scale
+    t = np.arange(12001)[:, None] / 200.0
+    drifting = undo_ac_coupling(coupled + 0.3 + 0.05 * t, 200.0, 0.5)
+    np.testing.assert_allclose(drifting, undone, atol=1e-9 * scale)
+
+
+def test_a_dead_channel_is_refused_before_the_ac_coupling_is_divided_out(tmp_path):
+    # Detrended and filtered, a constant column would look like noise of 1e-33.
+    acc = _recording().acc
+    acc[:, 1] = 0.1
+    write_recording(Recording(acc=acc, fs_hz=200.0), tmp_path / "dead.csv")
+    with pytest.raises(RecordingError, match="'fr' is constant"):
+        read_recording(tmp_path / "dead.csv", sensor_highpass_hz=0.5)
+
+
 @pytest.mark.parametrize("corner_hz", [0.0, -0.5, 100.0, np.inf])
 def test_an_ac_coupling_corner_outside_the_band_is_refused(tmp_path, corner_hz):
     with pytest.raises(IdentificationError, match="AC-coupling corner"):

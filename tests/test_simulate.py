@@ -221,6 +221,25 @@ def test_ac_coupling_is_a_first_order_high_pass_in_steady_state():
     assert 0.7 < np.std(coupled) / np.std(flat) < 0.99
 
 
+def test_sensor_noise_is_white_and_added_after_the_ac_coupling():
+    # The noise is the sensor's output noise: white down to DC (not high-passed with
+    # the acceleration), a fraction of the coupled channel's RMS (the same road and
+    # the same noise draws with and without it: the difference is the noise itself).
+    params = presets.paper()
+    clean = simulate_drive(params, duration_s=60, highpass_hz=0.5, seed=4).acc
+    noisy = simulate_drive(params, duration_s=60, highpass_hz=0.5, noise=0.1, seed=4).acc
+    noise = noisy - clean
+    ratio = np.std(noise, axis=0) / np.sqrt(np.mean(clean**2, axis=0))
+    # A random-phase multisine of exact amplitude: 0.1 to 1e-4 (of the flat sensors'
+    # RMS, 2 % higher, it would be 0.102).
+    np.testing.assert_allclose(ratio, 0.1, rtol=1e-3)
+    spectrum = np.abs(np.fft.rfft(noise, axis=0)) ** 2
+    f = np.fft.rfftfreq(noise.shape[0], 1 / FS)
+    low = spectrum[(f > 0) & (f < 0.5)].mean(axis=0)
+    high = spectrum[(f > 5) & (f < 50)].mean(axis=0)
+    np.testing.assert_allclose(low / high, 1.0, rtol=0.3)  # 29 bins: +-0.2 at 1 sigma
+
+
 @pytest.mark.parametrize("highpass_hz", [-0.1, np.nan, 100.0])
 def test_ac_coupling_corner_must_lie_below_nyquist(highpass_hz):
     with pytest.raises(ParameterError, match="highpass_hz"):

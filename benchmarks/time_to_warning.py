@@ -1,0 +1,149 @@
+"""Time to a tyre warning, and false warnings per hour, in the regulations' tests.
+
+UN R141 asks for a warning within 10 minutes once a tyre has lost 20 % of its
+pressure (from 40 km/h), US FMVSS 138 within 20 minutes at 25 % (50-100 km/h)
+(``shared/reference/facts.md``). Here a drive is one car, drawn once from the
+model's training randomisation (a car of the training fleet, tolerances,
+payload, sensors, road class, speed within the test's range), driving
+consecutive windows of the model's length, each on a new stretch of road; the
+faulty tyre is deflated from the start, as in those tests. The model diagnoses
+every window, and a warning is raised when ``--confirm`` consecutive windows
+name the same faulty wheel (:func:`models.metrics.confirmed_warnings`).
+Printed for each rule: per test, the drives warned in time with the right
+wheel, those warned first for another wheel, and the times to the warning; for
+healthy drives as long as the longer test, the drives with a false warning
+(Wilson's 95 % interval) and the false warnings per hour of driving.
+
+    python benchmarks/time_to_warning.py --model runs/default/model.pt [--drives 25]
+        [--seed 3600] [--confirm 1 2 3] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
+from false_alarms import wilson_interval
+
+from features.cli_support import ArgumentParser, run_main, whole_number
+from features.errors import FeaturesError
+from features.vector import extract_features
+from features.workers import prepare_worker
+from generator.env import TyreFaultEnv
+from generator.params import CORNERS, ParameterError
+from generator.scenario import ScenarioRanges, draw_scenario, ranges_from_dict
+from models.checkpoint import load_checkpoint
+from models.metrics import confirmed_warnings
+
+PROG = "benchmarks/time_to_warning.py"
+TESTS = (
+    # name, deflation (%), speed range (km/h), time limit (min)
+    ("UN R141", 20.0, (40.0, None), 10.0),
+    ("FMVSS 138", 25.0, (50.0, 100.0), 20.0),
+)
+"""The regulations' warning tests; a speed limit of None keeps the training range's."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DriveSpec:
+    """What one simulated drive needs (picklable, for the worker processes)."""
+
+    preset: str
+    ranges: ScenarioRanges
+    pinned: dict
+    windows: int
+    window_s: float
+    fs_hz: float
+
+
+def drive_features(spec: DriveSpec, seed: np.random.SeedSequence) -> np.ndarray:
+    """Feature vectors of the consecutive windows of one drive, shape (windows, features)."""
+    env = TyreFaultEnv(
+        preset=spec.preset, ranges=spec.ranges, duration_s=spec.window_s, fs_hz=spec.fs_hz
+    )
+    rng = np.random.default_rng(seed)
+    scenario = draw_scenario(rng, spec.ranges, spec.pinned)
+    windows = [env.simulate_window(scenario, rng) for _ in range(spec.windows)]
+    return np.array([extract_features(w.astype(np.float64), spec.fs_hz) for w in windows])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", required=True)
+    parser.add_argument("--drives", type=whole_number(1), default=25, help="per wheel and test")
+    parser.add_argument("--healthy", type=whole_number(1), default=100, help="healthy drives")
+    parser.add_argument("--seed", type=whole_number(0), default=3600)
+    parser.add_argument("--confirm", type=whole_number(1), nargs="+", default=[1, 2, 3])
+    parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
+    args = parser.parse_args(argv)
+    model = load_checkpoint(args.model)
+    trained = model.config_.get("train_meta", {})
+    base = ranges_from_dict(trained["ranges"]) if "ranges" in trained else ScenarioRanges()
+    window_s = float(model.config_.get("duration_s", 60.0))
+    fs_hz = float(model.config_.get("fs", 200.0))
+    preset = trained.get("preset", "paper")
+
+    def spec(pinned: dict, speed: tuple[float, float | None], minutes: float) -> DriveSpec:
+        lo, hi = max(speed[0], base.speed_kmh[0]), speed[1] or base.speed_kmh[1]
+        ranges = dataclasses.replace(base, speed_kmh=(lo, hi))
+        windows = math.ceil(60.0 * minutes / window_s)
+        return DriveSpec(preset, ranges, pinned, windows, window_s, fs_hz)
+
+    longest = max(minutes for *_, minutes in TESTS)
+    jobs = {
+        ("healthy", "none", k): spec({"wheel": "none"}, (0.0, None), longest)
+        for k in range(args.healthy)
+    }
+    for name, deflation, speed, minutes in TESTS:
+        for wheel in CORNERS:
+            pinned = {"wheel": wheel, "deflation_pct": deflation}
+            for k in range(args.drives):
+                jobs[(name, wheel, k)] = spec(pinned, speed, minutes)
+    seeds = np.random.SeedSequence(args.seed).spawn(len(jobs))
+    with ProcessPoolExecutor(max_workers=args.workers, initializer=prepare_worker) as pool:
+        features = dict(zip(jobs, pool.map(drive_features, jobs.values(), seeds), strict=True))
+    labels = {key: model.predict(x) for key, x in features.items()}
+
+    print(f"{args.model}: {window_s:g} s windows, master seed {args.seed}")
+    for confirm in args.confirm:
+        print(f"\nwarning after {confirm} consecutive window(s) name the same wheel")
+        for name, deflation, _, minutes in TESTS:
+            in_time, wrong, times = 0, 0, []
+            for wheel in CORNERS:
+                for k in range(args.drives):
+                    warned = confirmed_warnings(labels[(name, wheel, k)], confirm)
+                    if not warned:
+                        continue
+                    window, label = warned[0]
+                    if label != CORNERS.index(wheel) + 1:
+                        wrong += 1
+                        continue
+                    times.append((window + 1) * window_s / 60.0)
+                    in_time += times[-1] <= minutes
+            n = len(CORNERS) * args.drives
+            spread = f", {min(times):.0f}-{max(times):.0f} min" if times else ""
+            print(
+                f"  {name} ({deflation:g} %, within {minutes:g} min): {in_time} of {n} drives "
+                f"warned in time for the right wheel, {wrong} first for another wheel; "
+                f"median time {np.median(times) if times else math.nan:.0f} min{spread}"
+            )
+        healthy = [labels[("healthy", "none", k)] for k in range(args.healthy)]
+        counts = [len(confirmed_warnings(x, confirm)) for x in healthy]
+        warned = sum(c > 0 for c in counts)
+        low, high = wilson_interval(warned, args.healthy)
+        hours = args.healthy * len(healthy[0]) * window_s / 3600.0
+        print(
+            f"  healthy ({longest:g} min drives): {warned} of {args.healthy} with a false "
+            f"warning (95 % interval {100 * low:.0f}-{100 * high:.0f} %), "
+            f"{sum(counts) / hours:.2f} false warnings per hour"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(PROG, main, None, (ParameterError, FeaturesError, OSError, ValueError)))
