@@ -180,6 +180,8 @@ def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]
 def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
     """Diagnose every ``args.csv`` file; print lines or JSON; non-zero if any file failed."""
     results = []
+    ranges = model.config_.get("train_meta", {}).get("ranges", {})
+    trained_corner = float(ranges.get("sensor_highpass_hz", 0.0))
     for path in args.csv:
         try:
             recording = read_recording(
@@ -190,6 +192,12 @@ def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
                 sensor_highpass_hz=args.sensor_highpass_hz,
             )
             results.append(diagnose(recording, predictor, model))
+            if trained_corner and args.sensor_highpass_hz:
+                results[-1]["warnings"].append(
+                    f"the model was trained on sensors AC-coupled at {trained_corner:g} Hz, "
+                    "and --sensor-highpass-hz made this record flat: give it only for "
+                    "models trained on flat sensors"
+                )
         except (FeaturesError, OSError) as exc:
             message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             message = message.removeprefix(f"{path}: ")  # the file is named once, below

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import torch
 from conftest import assert_one_line_error, run_cli, run_in_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -425,3 +426,16 @@ def test_ac_coupled_sensors_are_divided_out_with_their_corner(model_path, clean,
     flat = bounce_share(clean)
     assert bounce_share(coupled) < flat - 1.0
     assert bounce_share(coupled, ("--sensor-highpass-hz", "0.5")) == pytest.approx(flat, abs=0.2)
+
+
+def test_dividing_out_the_coupling_for_a_model_trained_on_coupled_sensors_warns(
+    model_path, clean, tmp_path
+):
+    payload = torch.load(model_path, weights_only=False)
+    payload["config"]["train_meta"] = {"ranges": {"sensor_highpass_hz": 0.5}}
+    coupled_model = tmp_path / "coupled.pt"
+    torch.save(payload, coupled_model)
+    _, out = _predict(coupled_model, clean, extra=("--sensor-highpass-hz", "0.5"))
+    assert any("trained on sensors AC-coupled at 0.5 Hz" in w for w in out[0]["warnings"])
+    _, out = _predict(coupled_model, clean)
+    assert not any("AC-coupled" in w for w in out[0]["warnings"])
