@@ -345,8 +345,8 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
         t_now = (self._t + 1) * self.duration_s
         if self._deflation_at(t_now) < self.alarm_pct:
             return 1.0 if t_now > self._leak_start_s else -1.0
-        to_alarm = max(0.0, self.alarm_pct - self._leak_from_pct)
-        crossed = self._leak_start_s + 60.0 * to_alarm / self._leak_rate
+        to_alarm = max(0.0, self.alarm_pct - self._leak_from_pct)  # 0: at the alarm from the start
+        crossed = self._leak_start_s + (60.0 * to_alarm / self._leak_rate if to_alarm else 0.0)
         return 1.0 - 0.5 * max(0.0, t_now - crossed) / self.drive_length_s
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

@@ -76,7 +76,7 @@ class RoadSpec:
         lo, hi = self.band_cycles_per_m
         if not 0 < lo < hi:
             raise ParameterError(f"band_cycles_per_m must satisfy 0 < lo < hi, got {(lo, hi)}")
-        if self.coherence_cycles <= 0:
+        if not self.coherence_cycles > 0:  # NaN too; inf is fully coherent tracks
             raise ParameterError(f"coherence_cycles must be positive, got {self.coherence_cycles}")
 
     @property

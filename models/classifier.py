@@ -259,6 +259,12 @@ class TyreFaultClassifier(BaseEstimator):
         Without ``X_val``, ``val_fraction`` of the training rows (seeded) serve for
         early stopping. ``progress(epoch, train_loss, val_loss)`` is called per epoch.
         """
+        budget = self.false_alarm_budget
+        if budget is not None and not 0.0 <= budget < 1.0:
+            raise ValueError(
+                f"false_alarm_budget must lie in [0, 1) (a share of healthy drives) or be "
+                f"None, got {budget}"
+            )
         X = np.asarray(X, dtype=np.float64)
         label, deflation = split_targets(y)
         if X.shape[1] != len(schema.names):

@@ -44,6 +44,8 @@ def scores(
         about on every small split).
     """
     label, predicted = np.asarray(label), np.asarray(predicted)
+    deflation = np.asarray(deflation, dtype=np.float64)
+    predicted_deflation = np.asarray(predicted_deflation, dtype=np.float64)
     healthy, faulty = label == 0, label > 0
     correct_wheel = faulty & (predicted == label)
     bins = []
@@ -125,6 +127,7 @@ def operating_points(label: np.ndarray, deflation: np.ndarray, score: np.ndarray
     fewer than 50 healthy drives).
     """
     label, score = np.asarray(label), np.asarray(score, dtype=np.float64)
+    deflation = np.asarray(deflation, dtype=np.float64)
     healthy, faulty = score[label == 0], label > 0
     out = []
     for budget in FALSE_ALARM_BUDGETS:

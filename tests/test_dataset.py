@@ -265,3 +265,14 @@ def test_workers_keep_freed_memory_on_glibc():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
     assert out.stdout.strip() == str(glibc)
+
+
+def test_the_cache_key_changes_with_the_randomisation():
+    # Cache file names hold the split's name, seed and size, and this key: a dataset
+    # made with other ranges must not be reused.
+    from generator.scenario import ScenarioRanges
+
+    a = DatasetConfig(episodes=10, seed=1, duration_s=40.0)
+    b = DatasetConfig(episodes=10, seed=1, duration_s=40.0, ranges=ScenarioRanges(noise=(0, 0)))
+    assert ds.config_key(a) != ds.config_key(b)
+    assert ds.config_key(a) == ds.config_key(DatasetConfig(episodes=10, seed=1, duration_s=40.0))

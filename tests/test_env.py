@@ -13,7 +13,7 @@ from features.vector import SCHEMA
 from generator.dataset import DatasetConfig, shortest_record_s
 from generator.env import TyreFaultEnv, TyreFaultOnlineEnv
 from generator.params import ParameterError
-from generator.scenario import ScenarioRanges
+from generator.scenario import ScenarioRanges, car_factors, draw_scenario
 
 
 @pytest.mark.parametrize(
@@ -368,3 +368,69 @@ def test_online_leak_stops_at_the_top_of_the_deflation_range():
     for _ in range(5):
         info = env.step(0)[4]
     assert info["deflation_pct"] == env.unwrapped.ranges.deflation_pct[1] == 50.0
+
+
+def test_payload_sits_on_the_seats_at_its_radii_of_gyration():
+    # m r^2 by hand: 0.6 m about the pitch axis, 0.4 m about the roll axis.
+    env = TyreFaultEnv(duration_s=2.0)
+    env.reset(seed=0, options={"payload_kg": 100.0})
+    car, base = env.scenario.vehicle(env.vehicle), env.vehicle
+    assert car.sprung_mass_kg == pytest.approx(base.sprung_mass_kg + 100.0)
+    assert car.pitch_inertia_kgm2 == pytest.approx(base.pitch_inertia_kgm2 + 100 * 0.6**2)
+    assert car.roll_inertia_kgm2 == pytest.approx(base.roll_inertia_kgm2 + 100 * 0.4**2)
+
+
+def test_every_wheel_is_drawn_faulty_and_healthy_tyres_scatter_both_ways():
+    # 800 faulty scenarios: 200 per wheel expected (binomial sd 12); the other tyres
+    # uniform within +-5 %: mean 0 (sd of the mean 0.06), reaching below -4.5 %.
+    rng = np.random.default_rng(0)
+    ranges = ScenarioRanges(healthy_share=0.0)
+    drawn = [draw_scenario(rng, ranges) for _ in range(800)]
+    counts = np.bincount([d.label for d in drawn], minlength=5)
+    assert counts[0] == 0 and counts[1:].min() > 150
+    others = [t for d in drawn for k, t in enumerate(d.tyre_deflation_pct) if k != d.label - 1]
+    assert abs(np.mean(others)) < 0.3 and min(others) < -4.5 and max(others) > 4.5
+
+
+def test_pool_cars_differ_within_their_spread_and_car_zero_is_one_of_them():
+    factors = np.array([list(car_factors(i, 10.0).values()) for i in range(200)])
+    assert factors.min() >= 0.9 and factors.max() <= 1.1 and np.abs(factors - 1).max() > 0.099
+    env = TyreFaultEnv(duration_s=2.0, car_ids=(0, 10))
+    env.reset(seed=0, options={"car_id": 0, "payload_kg": 0.0})
+    assert env.scenario.vehicle(env.vehicle).sprung_mass_kg != env.vehicle.sprung_mass_kg
+
+
+def test_the_deflation_error_is_absolute():
+    env = TyreFaultEnv(duration_s=2.0, healthy_share=0.0)
+    _, info = env.reset(seed=3)
+    env.unwrapped.predicted_deflation_pct = info["deflation_pct"] - 4.0
+    assert env.step(info["label"])[4]["deflation_error_pct"] == pytest.approx(4.0)
+
+
+def test_declaring_the_leaking_tyre_before_its_leak_is_a_false_alarm():
+    env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=6)
+    pins = {"wheel": "fl", "leak_start_s": 12.0, "leak_rate_pct_per_min": 120.0}
+    env.reset(seed=0, options=pins)
+    assert env.step(1)[1] == -1.0  # at 5 s, 7 s before the leak
+
+
+def test_a_healthy_online_drive_never_deflates():
+    env = TyreFaultOnlineEnv(duration_s=2.0, max_windows=5, leak_start_max=0.1)
+    _, info = env.reset(seed=0, options={"wheel": "none"})
+    infos = [info] + [env.step(0)[4] for _ in range(4)]
+    assert all(i["deflation_pct"] == 0.0 and i["label"] == 0 for i in infos)
+    assert infos[0]["leak_start_s"] == np.inf
+
+
+def test_a_tyre_at_the_alarm_level_from_the_start_rewards_a_declaration_without_error():
+    # A healthy scatter of 30 % can start the leaking tyre beyond the 20 % alarm; a
+    # pinned leak rate of 0 then divided 0 by 0.
+    env = TyreFaultOnlineEnv(duration_s=5.0, max_windows=4, healthy_scatter_pct=30.0)
+    pins = {"wheel": "fl", "leak_start_s": 0.0, "leak_rate_pct_per_min": 0.0}
+    for seed in range(20):
+        _, info = env.reset(seed=seed, options=pins)
+        if info["deflation_pct"] >= env.unwrapped.alarm_pct:
+            break
+    else:
+        pytest.fail("no seed started the tyre beyond the alarm level")
+    assert env.step(1)[1] == pytest.approx(1.0 - 0.5 * 5.0 / 20.0)

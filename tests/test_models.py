@@ -17,8 +17,13 @@ from generator.dataset import DatasetConfig, generate, save
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from models.baseline import ThresholdBaseline
 from models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
-from models.classifier import TyreFaultClassifier
-from models.metrics import alarm_threshold, confirmed_warnings, scores
+from models.classifier import (
+    Standardiser,
+    TyreFaultClassifier,
+    _fault_log_odds,
+    declared_deflation,
+)
+from models.metrics import alarm_threshold, confirmed_warnings, operating_points, scores
 
 
 def _synthetic(n=1000, seed=0):
@@ -659,3 +664,140 @@ def test_clis_refuse_bad_inputs_in_one_line(tiny_run, cli, tmp_path, monkeypatch
     save(longer, tmp_path / "longer.npz")
     other_windows = cli("train.py", "--train", same, "--val", str(tmp_path / "longer.npz"))
     assert_one_line_error(other_windows, "longer.npz: its windows (60 s at 200 Hz) differ")
+
+
+WHEEL_F = [SCHEMA.index(f"wheel_{c}.f_hz") for c in ("fl", "fr", "rl", "rr")]
+
+
+def _law(n=600, seed=0, nan_share=0.0, outliers=0):
+    """Features where a faulty wheel's hop frequency follows f0 (1 - 0.004 deflation)
+    exactly (plus 0.2 % scatter): the baseline's calibration slope is 1 / 0.004 = 250."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, len(SCHEMA.names)))
+    label = rng.integers(0, 5, n)
+    label[:60] = 0
+    deflation = np.where(label > 0, rng.uniform(10, 50, n), 0.0)
+    for k, col in enumerate(WHEEL_F):
+        drop = np.where(label == k + 1, 0.004 * deflation, 0.0)
+        x[:, col] = (10.0 + 0.5 * k) * (1 + rng.normal(0, 0.002, n)) * (1 - drop)
+    x[rng.random(n) < nan_share, WHEEL_F[0]] = np.nan  # modes not found
+    x[:outliers, WHEEL_F[1]] = 30.0  # mis-identified healthy modes
+    return x, np.column_stack([label, deflation])
+
+
+def test_deflations_on_the_bin_edges_fall_in_one_bin_each():
+    # 10, 20, 30, 40 and 50 % are values the project pins: each belongs to the bin it
+    # starts, and 50 % to the last, by hand.
+    label = np.array([1, 2, 3, 4, 1])
+    deflation = [10.0, 20.0, 30.0, 40.0, 50.0]  # a plain list is accepted too
+    result = scores(label, deflation, label, deflation)
+    assert [b["n"] for b in result["bins"]] == [1, 1, 1, 2]
+    lab = np.r_[np.zeros(50, int), label]
+    score = np.r_[np.arange(50) / 100, [0.0, 1.0, 1.0, 1.0, 1.0]]  # the 10 % drive lowest
+    points = operating_points(lab, np.r_[np.zeros(50), deflation], score)
+    assert points[0]["bins_detection_rate"] == [0.0, 1.0, 1.0, 1.0]
+
+
+def test_baseline_reference_is_the_median_and_scaled_mad_of_the_modes_found():
+    # Against numpy and scipy on healthy rows with 20 % of one mode missing (NaN) and
+    # five outliers in another: NaN must not enter (it would make every reference NaN
+    # and silence the baseline), and the scatter is the MAD scaled to a normal sigma.
+    from scipy.stats import median_abs_deviation
+
+    x, y = _law(nan_share=0.2, outliers=5)
+    baseline = ThresholdBaseline().fit(x, y)
+    healthy = x[y[:, 0] == 0]
+    for col, corner in zip(WHEEL_F, ("fl", "fr", "rl", "rr"), strict=True):
+        values = healthy[:, col][np.isfinite(healthy[:, col])]
+        name = f"wheel_{corner}.f_hz"
+        assert baseline.reference_[name] == pytest.approx(np.median(values), rel=1e-12)
+        scatter = median_abs_deviation(values, scale="normal")
+        assert baseline.scatter_[name] == pytest.approx(scatter, rel=1e-4)
+
+
+def test_baseline_calibration_recovers_a_planted_linear_law():
+    x, y = _law()
+    baseline = ThresholdBaseline().fit(x, y)
+    slope, intercept = baseline.calibration_
+    assert slope == pytest.approx(250.0, rel=0.05) and abs(intercept) < 2.0
+    located = (y[:, 0] > 0) & (baseline.predict(x) == y[:, 0])
+    assert located.sum() > 300
+    assert np.mean(np.abs(baseline.predict_deflation(x)[located] - y[located, 1])) < 2.0
+
+
+def test_deflation_estimates_stay_within_0_and_100_percent():
+    x, y = _law()
+    raised = x.copy()
+    raised[:, WHEEL_F] *= 1.5  # frequencies above the reference: a negative drop
+    estimates = ThresholdBaseline().fit(x, y).predict_wheel_deflations(raised)
+    assert estimates.min() >= 0.0 and estimates.max() <= 100.0
+    model = TyreFaultClassifier(max_epochs=2).fit(*_law(n=300))
+    for bias, bound in ((-500.0, 0.0), (500.0, 100.0)):
+        with torch.no_grad():
+            model.net_.deflation.bias.fill_(bias)
+        np.testing.assert_array_equal(model.predict_wheel_deflations(x), bound)
+        model.alarm_threshold_ = -np.inf  # every row declared: the declared wheel's value
+        np.testing.assert_array_equal(model.predict_deflation(x), bound)
+
+
+def test_the_standardiser_is_scikit_learns_with_missing_modes_at_the_mean():
+    from sklearn.preprocessing import StandardScaler
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(5.0, [1.0, 10.0, 100.0], (200, 3))
+    x[rng.random((200, 3)) < 0.2] = np.nan
+    expected = np.nan_to_num(StandardScaler().fit(x).transform(x), nan=0.0)
+    np.testing.assert_allclose(Standardiser().fit(x).transform(x), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_fault_log_odds_and_declared_deflation_by_hand():
+    from scipy.special import softmax
+
+    logits = torch.tensor([[0.3, -1.0, 2.0, 0.5, -0.2], [4.0, 0.0, 0.1, -3.0, 1.0]])
+    p_none = softmax(logits.double().numpy(), axis=1)[:, 0]
+    np.testing.assert_allclose(_fault_log_odds(logits), np.log((1 - p_none) / p_none), rtol=1e-12)
+    wheels = np.arange(20.0).reshape(5, 4)
+    np.testing.assert_array_equal(
+        declared_deflation(np.arange(5), wheels), [0.0, 4.0, 9.0, 14.0, 19.0]
+    )
+
+
+def test_an_alarm_always_names_a_wheel():
+    x, y = _law(n=300)
+    model = TyreFaultClassifier(max_epochs=2).fit(x, y)
+    model.alarm_threshold_ = -np.inf
+    expected = 1 + np.argmax(model.predict_proba(x)[:, 1:], axis=1)
+    np.testing.assert_array_equal(model.predict(x), expected)
+
+
+class _Captured(Exception):
+    pass
+
+
+def test_class_weights_are_balanced_and_held_out_rows_leave_the_training(monkeypatch):
+    # Against scikit-learn's "balanced" weights; without X_val, val_fraction (0.15) of
+    # the 400 rows, 60, are held out of the training rows.
+    from sklearn.utils.class_weight import compute_class_weight
+
+    seen = {}
+
+    def capture(self, train, val, weight, progress):
+        seen.update(weight=weight.numpy(), train=len(train[0]), val=len(val[0]))
+        raise _Captured
+
+    monkeypatch.setattr(TyreFaultClassifier, "_train", capture)
+    x, y = _law(n=400)
+    with pytest.raises(_Captured):
+        TyreFaultClassifier(false_alarm_budget=None).fit(x, y, x[:50], y[:50])
+    balanced = compute_class_weight("balanced", classes=np.arange(5), y=y[:, 0].astype(int))
+    np.testing.assert_allclose(seen["weight"], balanced, rtol=1e-6)
+    with pytest.raises(_Captured):
+        TyreFaultClassifier(false_alarm_budget=None).fit(x, y)
+    assert (seen["train"], seen["val"]) == (340, 60)
+
+
+@pytest.mark.parametrize("budget", [-0.1, 1.0, 1.5, np.nan])
+def test_a_false_alarm_budget_outside_0_1_is_refused_before_training(budget):
+    x, y = _law(n=100)
+    with pytest.raises(ValueError, match="false_alarm_budget must lie in"):
+        TyreFaultClassifier(max_epochs=1, false_alarm_budget=budget).fit(x, y)

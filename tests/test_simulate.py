@@ -324,3 +324,23 @@ def test_a_harmonic_on_the_band_edge_belongs_to_the_band():
     expected = np.sqrt(2.0 * road.displacement_psd(np.array([0.01]))[0] * FS / n / road.speed_mps)
     assert abs(weights[edge, 0, 0]) == pytest.approx(expected * n / 2, rel=1e-6)
     assert weights[edge - 1, 0, 0] == 0
+
+
+def test_the_road_rate_is_the_derivative_of_the_road_height():
+    # Against numpy's finite differences, with the road's content kept below 11 Hz
+    # (20 km/h, up to 2 cycles/m) so that the central differences are accurate.
+    from generator.road import draw_phasors, road_profiles
+
+    fs, n = 200.0, 4000
+    spec = RoadSpec(speed_kmh=20.0, band_cycles_per_m=(0.01, 2.0))
+    weights = track_weights(spec, n, fs, 2.8, 1.4)
+    z, z_dot = road_profiles(weights, draw_phasors(np.random.default_rng(0), 1, n), n, fs)
+    differences = np.gradient(z[0], 1 / fs, axis=0)
+    for k in range(4):
+        assert np.corrcoef(differences[:, k], z_dot[0, :, k])[0, 1] > 0.99
+
+
+@pytest.mark.parametrize("coherence_cycles", [0.0, -1.0, np.nan])
+def test_a_left_right_coherence_length_must_be_positive(coherence_cycles):
+    with pytest.raises(ParameterError, match="coherence_cycles"):
+        RoadSpec(coherence_cycles=coherence_cycles)
