@@ -10,10 +10,10 @@ from features.recording import Recording, read_recording, write_recording
 from generator import presets, simulate_drive
 
 
-def _drive(tmp_path, seconds=60.0):
-    drive = simulate_drive(presets.paper(), duration_s=seconds, noise=0.01, seed=3)
-    path = tmp_path / "drive.csv"
-    write_recording(Recording(acc=drive.acc, fs_hz=200.0), path)
+def _drive(tmp_path, seconds=60.0, fs_hz=200.0, name="drive.csv"):
+    drive = simulate_drive(presets.paper(), duration_s=seconds, fs_hz=fs_hz, noise=0.01, seed=3)
+    path = tmp_path / name
+    write_recording(Recording(acc=drive.acc, fs_hz=fs_hz), path)
     return path
 
 
@@ -76,9 +76,7 @@ def test_bad_input_is_one_line(cli, tmp_path):
 def test_rates_read_from_rounded_time_stamps_and_files_without_time(cli, tmp_path):
     # 300 Hz written with 12-digit time stamps reads as 300.000003 Hz; taken
     # literally it has no small resampling ratio to the bands' 10 and 200 Hz.
-    drive = simulate_drive(presets.paper(), duration_s=40.0, fs_hz=300.0, noise=0.01, seed=3)
-    path = tmp_path / "d300.csv"
-    write_recording(Recording(acc=drive.acc, fs_hz=300.0), path)
+    path = _drive(tmp_path, 40.0, 300.0, "d300.csv")
     result = cli("-m", "features", "ssi", str(path), "--json")
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["fs"] == 300.0
@@ -88,15 +86,13 @@ def test_rates_read_from_rounded_time_stamps_and_files_without_time(cli, tmp_pat
     bare.write_text("\n".join(rows) + "\n")
     result = cli("-m", "features", "ssi", str(bare), "--fs", "300", "--json")
     assert result.returncode == 0, result.stderr
-    assert json.loads(result.stdout)["duration_s"] == drive.acc.shape[0] / 300.0
+    assert json.loads(result.stdout)["duration_s"] == 40.0
 
 
 def test_a_rate_no_band_can_use_is_resampled_to_200_hz_with_a_warning(cli, tmp_path):
     # 333.3 Hz is no ratio of small integers of the bands' 10 and 200 Hz; the record is
     # resampled (2000/3333, as evaluate.py --csv does) and analysed like a 200 Hz one.
-    drive = simulate_drive(presets.paper(), duration_s=60, fs_hz=333.3, noise=0.01, seed=3)
-    path = tmp_path / "daq.csv"
-    write_recording(Recording(acc=drive.acc, fs_hz=333.3), path)
+    path = _drive(tmp_path, 60.0, 333.3, "daq.csv")
     result = cli("-m", "features", "ssi", str(path), "--json")
     assert result.returncode == 0, result.stderr
     assert "resampled from 333.3 Hz to 200 Hz" in result.stderr
