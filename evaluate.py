@@ -313,6 +313,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         if not (np.isfinite(factor) and factor != 0):
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
     if not args.csv:
+        csv_only = {
+            "--units": args.units != "m/s2",
+            "--fs": args.fs is not None,
+            "--scale": bool(args.scale),
+            "--sensor-highpass-hz": args.sensor_highpass_hz > 0,
+            "--baseline": args.baseline,
+            "--modes": args.modes,
+        }
+        ignored = [name for name, given in csv_only.items() if given]
+        if ignored:
+            warn(PROG, f"{', '.join(ignored)} apply to --csv files only; ignored")
         option = "--report" if args.report else "--report (default beside --model)"
         args.report = args.report or str(Path(args.model).parent / "report")
         output_folder(args.report, option, REPORT_FILES)

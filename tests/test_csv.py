@@ -439,3 +439,15 @@ def test_dividing_out_the_coupling_for_a_model_trained_on_coupled_sensors_warns(
     assert any("trained on sensors AC-coupled at 0.5 Hz" in w for w in out[0]["warnings"])
     _, out = _predict(coupled_model, clean)
     assert not any("AC-coupled" in w for w in out[0]["warnings"])
+
+
+def test_csv_only_options_given_with_a_dataset_are_named_as_ignored(tmp_path, capsys):
+    import evaluate
+
+    argv = ["--model", str(tmp_path / "m.pt"), "--data", str(tmp_path / "d.npz")]
+    argv += ["--report", str(tmp_path / "report"), "--units", "g", "--sensor-highpass-hz", "0.5"]
+    evaluate.parse_args(argv)
+    err = capsys.readouterr().err
+    assert "--units, --sensor-highpass-hz apply to --csv files only; ignored" in err
+    evaluate.parse_args(argv[:6])
+    assert "ignored" not in capsys.readouterr().err
