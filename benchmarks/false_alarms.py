@@ -18,6 +18,7 @@ import dataclasses
 import math
 import os
 import sys
+from typing import Any
 
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
@@ -42,6 +43,16 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return centre - half, centre + half
 
 
+def trained_setup(model: Any) -> tuple[str, ScenarioRanges, float, float]:
+    """The base vehicle, randomisation, window (s) and sample rate (Hz) of a model's
+    training data, from its checkpoint's configuration."""
+    trained = model.config_.get("train_meta", {})
+    ranges = ranges_from_dict(trained["ranges"]) if "ranges" in trained else ScenarioRanges()
+    window_s = float(model.config_.get("duration_s", 60.0))
+    fs_hz = float(model.config_.get("fs", 200.0))
+    return trained.get("preset", "paper"), ranges, window_s, fs_hz
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", required=True)
@@ -50,14 +61,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     model = load_checkpoint(args.model)
-    trained = model.config_.get("train_meta", {})
-    base = ranges_from_dict(trained["ranges"]) if "ranges" in trained else ScenarioRanges()
+    preset, base, window_s, fs_hz = trained_setup(model)
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,
-        duration_s=float(model.config_.get("duration_s", 60.0)),
-        fs_hz=float(model.config_.get("fs", 200.0)),
-        preset=trained.get("preset", "paper"),
+        duration_s=window_s,
+        fs_hz=fs_hz,
+        preset=preset,
         ranges=dataclasses.replace(base, healthy_share=1.0),
     )
     features = generate(config, workers=args.workers)["features"]
