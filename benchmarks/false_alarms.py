@@ -40,7 +40,8 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return centre - half, centre + half
+    # clipped: at k = 0 (or n) the bounds are 0 (or 1) up to round-off
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def trained_setup(model: Any) -> tuple[str, ScenarioRanges, float, float]:

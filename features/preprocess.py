@@ -662,6 +662,15 @@ def undo_ac_coupling(acc: np.ndarray, fs_hz: float, corner_hz: float) -> np.ndar
     return np.fft.irfft(np.fft.rfft(acc, axis=0) * inverse[:, None], n=acc.shape[0], axis=0)
 
 
+def rational_ratio(ratio: float, max_denominator: int, rtol: float) -> Fraction | None:
+    """The fraction nearest ``ratio`` with a denominator of at most ``max_denominator``,
+    or None if it is not positive or more than ``rtol`` (relative) off ``ratio``."""
+    fraction = Fraction(ratio).limit_denominator(max_denominator)
+    if fraction <= 0 or abs(float(fraction) / ratio - 1) > rtol:
+        return None
+    return fraction
+
+
 def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
     """Integers ``(up, down)`` with ``fs_in_hz * up / down == fs_out_hz``.
 
@@ -670,8 +679,8 @@ def resampling_ratio(fs_in_hz: float, fs_out_hz: float) -> tuple[int, int]:
     IdentificationError
         If the ratio is not a fraction with a denominator of at most 1000.
     """
-    ratio = Fraction(fs_out_hz / fs_in_hz).limit_denominator(1000)
-    if not np.isclose(float(ratio) * fs_in_hz, fs_out_hz, rtol=1e-9):
+    ratio = rational_ratio(fs_out_hz / fs_in_hz, 1000, rtol=1e-9)
+    if ratio is None:
         raise IdentificationError(
             f"cannot resample {fs_in_hz} Hz to {fs_out_hz} Hz by a rational factor; "
             "resample the record to a round sample rate (e.g. 200 Hz) first"

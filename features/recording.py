@@ -29,7 +29,6 @@ import io
 import os
 import zlib
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +36,7 @@ from scipy.signal import resample_poly
 
 from features.errors import IdentificationError, RecordingError
 from features.io import atomic_path, existing_file
-from features.preprocess import undo_ac_coupling
+from features.preprocess import rational_ratio, undo_ac_coupling
 
 CHANNELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 MIN_DURATION_S = 28.0
@@ -405,10 +404,8 @@ def resample(recording: Recording, fs_hz: float) -> np.ndarray:
     """
     if abs(recording.fs_hz - fs_hz) < 1e-9 * fs_hz:
         return recording.acc
-    ratio = Fraction(fs_hz / recording.fs_hz).limit_denominator(MAX_RESAMPLING_FACTOR)
-    if ratio.numerator > MAX_RESAMPLING_FACTOR or not (
-        ratio > 0 and abs(float(ratio) * recording.fs_hz / fs_hz - 1) <= RESAMPLING_RTOL
-    ):
+    ratio = rational_ratio(fs_hz / recording.fs_hz, MAX_RESAMPLING_FACTOR, RESAMPLING_RTOL)
+    if ratio is None or ratio.numerator > MAX_RESAMPLING_FACTOR:
         raise RecordingError(
             f"{recording.source}: cannot resample {recording.fs_hz:g} Hz to {fs_hz:g} Hz "
             f"by a ratio of integers up to {MAX_RESAMPLING_FACTOR}; resample the record "
