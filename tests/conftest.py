@@ -69,12 +69,3 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) 
 def cli():
     """A command line run in this process (:func:`run_in_process`)."""
     return run_in_process
-
-
-SLOWEST_FIRST = ("test_roundtrip.py",)
-"""Test files started before the others: under ``-n`` one worker spends the whole
-run on them while the rest of the suite goes to the other workers."""
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    items.sort(key=lambda item: item.path.name not in SLOWEST_FIRST)
