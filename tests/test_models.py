@@ -1,5 +1,6 @@
 """Classifier, baseline, checkpoints, train.py and evaluate.py."""
 
+import copy
 import dataclasses
 import json
 import shutil
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import assert_one_line_error
+from conftest import assert_one_line_error, run_cli, run_in_process
 from sklearn.base import clone
 
 from features.vector import SCHEMA, FeatureSchema
@@ -65,13 +66,23 @@ def _xy(arrays):
     return arrays["features"], np.column_stack([arrays["label"], arrays["deflation_pct"]])
 
 
-def test_classifier_learns_a_planted_signal_and_is_reproducible():
+PLANTED_EPOCHS = 100  # test accuracy about 0.97, deflation MAE about 3.8 pp
+
+
+@pytest.fixture(scope="module")
+def planted_model():
+    """The classifier fitted on :func:`_synthetic` (seed 3)."""
+    x, y = _synthetic()
+    return TyreFaultClassifier(max_epochs=PLANTED_EPOCHS, seed=3).fit(x, y)
+
+
+def test_classifier_learns_a_planted_signal_and_is_reproducible(planted_model):
     x, y = _synthetic()
     xt, yt = _synthetic(seed=1)
-    a = TyreFaultClassifier(max_epochs=200, seed=3).fit(x, y)
+    a = planted_model
     torch.manual_seed(123)  # the caller's global generator does not enter the training
-    b = TyreFaultClassifier(max_epochs=200, seed=3).fit(x, y)
-    c = TyreFaultClassifier(max_epochs=200, seed=4).fit(x, y)
+    b = TyreFaultClassifier(max_epochs=PLANTED_EPOCHS, seed=3).fit(x, y)
+    c = TyreFaultClassifier(max_epochs=PLANTED_EPOCHS, seed=4).fit(x, y)
     assert np.mean(a.predict(xt) == yt[:, 0]) > 0.9
     np.testing.assert_array_equal(a.predict_proba(xt), b.predict_proba(xt))
     assert not np.array_equal(a.predict_proba(xt), c.predict_proba(xt))
@@ -232,9 +243,9 @@ def test_bad_checkpoints_are_refused(tmp_path):
             load_checkpoint(tmp_path / f"d{k}.pt")
 
 
-def test_fault_score_is_the_log_odds_of_a_fault_and_does_not_saturate():
-    x, y = _synthetic()
-    model = TyreFaultClassifier(max_epochs=200, seed=3).fit(x, y)
+def test_fault_score_is_the_log_odds_of_a_fault_and_does_not_saturate(planted_model):
+    x, _ = _synthetic()
+    model = copy.deepcopy(planted_model)  # its alarm threshold is set below
     proba = model.predict_proba(x).astype(np.float64)
     score = model.fault_score(x)
     moderate = (proba[:, 0] > 0.01) & (proba[:, 0] < 0.99)  # float32 p: 6e-8 / (p (1 - p))
@@ -411,12 +422,11 @@ def test_shuffle_groups_cover_every_feature_once():
     ]
 
 
-def _train_on_saved(folder: Path, out_dir: Path, *options: str):
-    """train.py for 20 epochs on ``folder``'s train.npz and val.npz."""
-    from conftest import run_cli
-
+def _train_on_saved(folder: Path, out_dir: Path, *options: str, run=run_in_process):
+    """train.py for 20 epochs on ``folder``'s train.npz and val.npz (in this process
+    unless ``run`` is :func:`conftest.run_cli`)."""
     data = ("--train", str(folder / "train.npz"), "--val", str(folder / "val.npz"))
-    return run_cli("train.py", *data, "--out-dir", str(out_dir), "--epochs", "20", *options)
+    return run("train.py", *data, "--out-dir", str(out_dir), "--epochs", "20", *options)
 
 
 @pytest.fixture(scope="module")
@@ -426,7 +436,7 @@ def tiny_run(tmp_path_factory, easy_split):
     train, test = easy_split
     save(train, folder / "train.npz")
     save(test, folder / "val.npz")
-    result = _train_on_saved(folder, folder / "runs", "--name", "tiny")
+    result = _train_on_saved(folder, folder / "runs", "--name", "tiny", run=run_cli)
     assert result.returncode == 0, result.stderr
     return folder, result
 
@@ -474,9 +484,9 @@ def test_train_without_healthy_validation_drives_warns_in_one_line(tiny_run, tmp
     )
     save(faulty, tmp_path / "faulty.npz")
     val = ("--val", str(tmp_path / "faulty.npz"))
-    result = _train_on_saved(folder, tmp_path / "runs", *val)  # the later --val wins
+    result = _train_on_saved(folder, tmp_path / "runs", *val, run=run_cli)  # the later --val wins
     assert result.returncode == 0, result.stderr
-    assert "UserWarning" not in result.stderr
+    assert "UserWarning" not in result.stderr  # Python's own warnings show in a real process
     warned = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
     assert warned == [
         f"warning: {tmp_path / 'faulty.npz'}: no healthy drive, and no --calibration: no alarm "
@@ -485,11 +495,9 @@ def test_train_without_healthy_validation_drives_warns_in_one_line(tiny_run, tmp
     assert load_checkpoint(tmp_path / "runs/default/model.pt").alarm_threshold_ is None
 
 
-def test_default_validation_drives_come_from_the_training_files_fleet(tiny_run, tmp_path):
-    from conftest import run_cli
-
+def test_default_validation_drives_come_from_the_training_files_fleet(tiny_run, tmp_path, cli):
     folder, _ = tiny_run
-    result = run_cli(
+    result = cli(
         "train.py", "--train", str(folder / "train.npz"), "--val-episodes", "20",
         "--calibration-episodes", "10", "--cache-dir", str(tmp_path / "cache"),
         "--out-dir", str(tmp_path / "runs"), "--epochs", "3",
