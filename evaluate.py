@@ -54,9 +54,8 @@ from generator.dataset import (
     load,
 )
 from generator.params import ParameterError
-from generator.scenario import ranges_from_dict
 from models.baseline import ThresholdBaseline
-from models.checkpoint import load_checkpoint
+from models.checkpoint import load_checkpoint, training_setup
 from models.metrics import operating_points, scores, table
 from models.plots import plot_confusion, plot_deflation, plot_detection
 from train import CACHE_DIR, default_ranges
@@ -93,11 +92,8 @@ FEATURE_GROUPS = {
 def default_splits(args: argparse.Namespace, train_config: dict[str, Any]) -> dict[str, Dataset]:
     """The three default test splits, with the training run's window, sample rate,
     base vehicle and randomisation."""
-    duration = float(train_config.get("duration_s", 60.0))
-    fs = float(train_config.get("fs", 200.0))
-    preset = train_config.get("train_meta", {}).get("preset", "paper")
-    trained = train_config.get("train_meta", {}).get("ranges")
-    base = ranges_from_dict(trained) if trained else default_ranges()
+    preset, trained, duration, fs = training_setup(train_config)
+    base = trained or default_ranges()
     unseen = dataclasses.replace(base, car_ids=UNSEEN_CARS)
     road_e = dataclasses.replace(base, road_classes=("E",))
     specs = {

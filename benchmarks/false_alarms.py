@@ -18,7 +18,6 @@ import dataclasses
 import math
 import os
 import sys
-from typing import Any
 
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
@@ -27,8 +26,8 @@ from features.cli_support import ArgumentParser, run_main, whole_number
 from features.errors import FeaturesError
 from generator.dataset import DatasetConfig, generate
 from generator.params import ParameterError
-from generator.scenario import ScenarioRanges, ranges_from_dict
-from models.checkpoint import load_checkpoint
+from generator.scenario import ScenarioRanges
+from models.checkpoint import load_checkpoint, training_setup
 
 PROG = "benchmarks/false_alarms.py"
 TARGET = 0.02
@@ -44,16 +43,6 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def trained_setup(model: Any) -> tuple[str, ScenarioRanges, float, float]:
-    """The base vehicle, randomisation, window (s) and sample rate (Hz) of a model's
-    training data, from its checkpoint's configuration."""
-    trained = model.config_.get("train_meta", {})
-    ranges = ranges_from_dict(trained["ranges"]) if "ranges" in trained else ScenarioRanges()
-    window_s = float(model.config_.get("duration_s", 60.0))
-    fs_hz = float(model.config_.get("fs", 200.0))
-    return trained.get("preset", "paper"), ranges, window_s, fs_hz
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", required=True)
@@ -62,7 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     model = load_checkpoint(args.model)
-    preset, base, window_s, fs_hz = trained_setup(model)
+    preset, base, window_s, fs_hz = training_setup(model.config_)
+    base = base or ScenarioRanges()
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,

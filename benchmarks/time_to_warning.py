@@ -28,7 +28,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
-from false_alarms import trained_setup, wilson_interval
+from false_alarms import wilson_interval
 
 from features.cli_support import ArgumentParser, run_main, whole_number
 from features.errors import FeaturesError
@@ -37,7 +37,7 @@ from features.workers import prepare_worker
 from generator.env import TyreFaultEnv
 from generator.params import CORNERS, ParameterError
 from generator.scenario import ScenarioRanges, draw_scenario
-from models.checkpoint import load_checkpoint
+from models.checkpoint import load_checkpoint, training_setup
 from models.metrics import confirmed_warnings
 
 PROG = "benchmarks/time_to_warning.py"
@@ -82,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     model = load_checkpoint(args.model)
-    preset, base, window_s, fs_hz = trained_setup(model)
+    preset, base, window_s, fs_hz = training_setup(model.config_)
+    base = base or ScenarioRanges()
 
     def spec(pinned: dict, speed: tuple[float, float | None], minutes: float) -> DriveSpec:
         lo, hi = max(speed[0], base.speed_kmh[0]), speed[1] or base.speed_kmh[1]

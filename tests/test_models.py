@@ -17,7 +17,13 @@ from features.vector import SCHEMA, FeatureSchema
 from generator.dataset import DatasetConfig, generate, save
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from models.baseline import ThresholdBaseline
-from models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
+from models.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+    training_setup,
+)
 from models.classifier import (
     Standardiser,
     TyreFaultClassifier,
@@ -809,3 +815,10 @@ def test_a_false_alarm_budget_outside_0_1_is_refused_before_training(budget):
     x, y = _law(n=100)
     with pytest.raises(ValueError, match="false_alarm_budget must lie in"):
         TyreFaultClassifier(max_epochs=1, false_alarm_budget=budget).fit(x, y)
+
+
+def test_training_setup_reads_a_checkpoints_training_data_and_its_gaps():
+    ranges = json.loads(json.dumps(dataclasses.asdict(easy_ranges())))  # as a checkpoint holds it
+    config = {"duration_s": 40.0, "fs": 100.0, "train_meta": {"preset": "paper", "ranges": ranges}}
+    assert training_setup(config) == ("paper", easy_ranges(), 40.0, 100.0)
+    assert training_setup({}) == ("paper", None, 60.0, 200.0)  # an old checkpoint
