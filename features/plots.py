@@ -1,13 +1,52 @@
-"""Mode-shape figures: the body modes drawn on the car's four corners."""
+"""Figures: headless matplotlib, atomic PNG files, and the body modes drawn on the car's corners.
+
+Every figure of the project (stabilization diagrams, mode shapes, the study's
+figures, the models' scorecards) is drawn with :func:`pyplot` and written with
+:func:`save_png`.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from features.io import atomic_path
+
+
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_png(fig: Any, path: str | Path, dpi: int = 110) -> Path:
+    """Write a matplotlib figure as a PNG file atomically, then close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or Path
+        Output file; an interrupted write leaves no partial file behind.
+    dpi : int
+        Resolution (dots per inch).
+
+    Returns
+    -------
+    Path
+    """
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    pyplot().close(fig)
+    return Path(path)
+
 
 # Corner positions in the plan view (x forward, y left), metres of the paper's car.
 _CORNER_XY = np.array([[1.4, 0.7], [1.4, -0.7], [-1.4, 0.7], [-1.4, -0.7]])
@@ -38,11 +77,7 @@ def plot_mode_shapes(
     -------
     Path
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     modes = list(modes)
     n = max(1, len(modes))
     fig = plt.figure(figsize=(4.2 * n, 4.2))
@@ -73,7 +108,4 @@ def plot_mode_shapes(
         ax.view_init(elev=22, azim=-60)
     fig.suptitle(title)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path)

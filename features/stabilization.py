@@ -41,7 +41,7 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from features.io import atomic_path
+from features.plots import pyplot, save_png
 from features.preprocess import RIGID_BODY_PATTERN_NAMES, Band, BodyGeometry, Criteria
 from features.ssi import SsiResult
 
@@ -623,18 +623,9 @@ def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
     Path
         The written file.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     bands = list(result.bands)
-    fig, axes = plt.subplots(1, len(bands), figsize=(6.5 * len(bands), 5.0), squeeze=False)
+    fig, axes = pyplot().subplots(1, len(bands), figsize=(6.5 * len(bands), 5.0), squeeze=False)
     for ax, view in zip(axes[0], bands, strict=True):
         _plot_band(ax, view)
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=120)

@@ -441,8 +441,9 @@ def _check_values(path: Path, arrays: dict[str, np.ndarray], config: Any) -> Non
             raise DatasetError(f"{path}: its config lacks a positive {key} (got {value!r})")
 
 
-_NOT_IN_DATASETS = ("__main__.py", "study.py", "plots.py")
-"""Modules that take no part in making a dataset (command lines, figures, the study)."""
+_NOT_IN_DATASETS = ("__main__.py", "plots.py")
+"""Modules that take no part in making a dataset (command lines, figures); the
+study (``features/study/``), a subpackage, is not read either."""
 
 
 @functools.cache

@@ -7,31 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from features.io import atomic_path
+from features.plots import pyplot, save_png
 from models.metrics import DEFLATION_BINS
 
 UN_R141_PCT = 20.0  # UN R141 / R64: warn at a 20 % pressure loss
 FMVSS_138_PCT = 25.0  # FMVSS 138: warn at 25 % below placard
 
 
-def _figure():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    return path
-
-
 def plot_confusion(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
     """Row-normalised confusion matrices side by side, counts in the cells."""
-    plt = _figure()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(named), figsize=(4.6 * len(named), 4.2), squeeze=False)
     for ax, (name, s) in zip(axes[0], named.items(), strict=True):
         cm = np.asarray(s["confusion_matrix"], dtype=float)
@@ -50,14 +35,12 @@ def plot_confusion(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
         ax.set_ylabel("true")
         ax.set_title(f"{name}: macro-F1 {s['macro_f1']:.3f}")
     fig.tight_layout()
-    out = _save(fig, Path(path))
-    plt.close(fig)
-    return out
+    return save_png(fig, path)
 
 
 def plot_detection(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
     """Detection rate and wheel localisation per deflation bin, with the rules' thresholds."""
-    plt = _figure()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     centres = [0.5 * (lo + hi) for lo, hi in DEFLATION_BINS]
     for (name, s), colour in zip(
@@ -82,14 +65,12 @@ def plot_detection(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out = _save(fig, Path(path))
-    plt.close(fig)
-    return out
+    return save_png(fig, path)
 
 
 def plot_deflation(named: dict[str, tuple[np.ndarray, np.ndarray]], path: str | Path) -> Path:
     """Predicted vs true deflation on correctly localised faults, one panel per model."""
-    plt = _figure()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(named), figsize=(4.4 * len(named), 4.2), squeeze=False)
     for ax, (name, (true, pred)) in zip(axes[0], named.items(), strict=True):
         ax.plot(true, pred, ".", ms=3, alpha=0.5)
@@ -102,6 +83,4 @@ def plot_deflation(named: dict[str, tuple[np.ndarray, np.ndarray]], path: str | 
         ax.set_ylim(0, 55)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    out = _save(fig, Path(path))
-    plt.close(fig)
-    return out
+    return save_png(fig, path)
