@@ -12,7 +12,7 @@ forces (:mod:`features.axle`), compared with the front and rear wheel-hop poles.
 ``--inputs independent`` replaces the road by four independent white road
 velocities (same level, no left/right coherence, no front/rear delay): the
 input output-only SSI assumes. The difference between the two runs is the bias
-that a real road's coloured input causes (see README, "SSI accuracy").
+that a real road's coloured input causes (see docs/ssi-accuracy.md).
 ``--body-block-rows-s`` and ``--body-lag-offset-s`` identify bounce and pitch with
 other block rows or skipped lags than :data:`features.preprocess.BODY`'s (orders
 2 up to what the block rows allow). ``--sensor-highpass-hz`` gives the road drives

@@ -16,7 +16,7 @@ covariance of the coefficients of ``1 + a1 z^-1 + a2 z^-2``,
 ``[[1 - a2^2, a1 (1 - a2)], [a1 (1 - a2), 1 - a2^2]] / N``, carried
 to the frequency by the delta method (close to ``sqrt(zeta / (2 pi f T))``); its
 median absolute error is 0.674 of that standard deviation. The gap between the
-rows is the estimator's, not the data's (README, "SSI accuracy").
+rows is the estimator's, not the data's (docs/ssi-accuracy.md).
 
     python benchmarks/ssi_efficiency.py [--seeds 200] [--durations 120 600]
 """
