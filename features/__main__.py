@@ -21,11 +21,10 @@ from features.cli_support import (
     whole_number,
 )
 from features.errors import FeaturesError, IdentificationError
-from features.plots import plot_mode_shapes
+from features.plots import plot_mode_shapes, plot_stabilization
 from features.preprocess import rate_fits_bands
 from features.recording import CHANNELS, read_recording, resample
 from features.ssi import METHODS
-from features.stabilization import plot_stabilization
 
 PROG = "python -m features"
 ERRORS = (FeaturesError, OSError)  # user-input errors: one line each

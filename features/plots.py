@@ -1,19 +1,21 @@
-"""Figures: headless matplotlib, atomic PNG files, and the body modes drawn on the car's corners.
+"""Figures of the identification: stabilization diagrams and body mode shapes.
 
-Every figure of the project (stabilization diagrams, mode shapes, the study's
-figures, the models' scorecards) is drawn with :func:`pyplot` and written with
-:func:`save_png`.
+Every figure of the project (these, the study's, the models' scorecards) is
+drawn with :func:`pyplot` and written with :func:`save_png`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from features.io import atomic_path
+from features.preprocess import Band
+from features.stabilization import Stabilization
 
 
 def pyplot() -> Any:
@@ -46,6 +48,139 @@ def save_png(fig: Any, path: str | Path, dpi: int = 110) -> Path:
         fig.savefig(tmp, dpi=dpi, format="png")
     pyplot().close(fig)
     return Path(path)
+
+
+class BandView(Protocol):
+    """What a stabilization diagram needs of one band's identification
+    (:class:`features.identify.BandIdentification`)."""
+
+    band: Band
+    fs_hz: float
+    data: np.ndarray
+    stabilization: Stabilization
+
+
+class IdentificationView(Protocol):
+    """What :func:`plot_stabilization` needs of a whole identification."""
+
+    @property
+    def bands(self) -> Sequence[BandView]: ...
+
+
+POLE_KINDS = (
+    ("rejected", ".", "0.75"),
+    ("physical, not stable", "x", "tab:orange"),
+    ("stable", "o", "tab:blue"),
+)
+"""How a stabilization diagram draws each kind of pole: legend label, marker, colour."""
+
+
+def draw_stabilization(ax: Any, view: BandView, xlim: tuple[float, float]) -> Any:
+    """Draw one band's poles, frequency against model order, over its signal's spectrum.
+
+    Poles are drawn by kind (:data:`POLE_KINDS`): rejected by the physical filter,
+    physical but not stable, stable; the band's selection window is shaded and
+    the mean power spectral density of the band signal's channels is drawn in
+    light grey on a twin axis behind (Welch, resolution a tenth of the band's
+    lower edge: smooth, yet finer than any peak). Selected modes are left to the
+    caller.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes to draw on.
+    view : BandView
+        The band's identification.
+    xlim : (float, float)
+        Frequency range shown (Hz).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The twin axis of the spectrum ((m/s^2)^2/Hz).
+    """
+    from scipy.signal import welch
+
+    st = view.stabilization
+    nperseg = min(
+        view.data.shape[0], 2 ** math.ceil(math.log2(10 * view.fs_hz / view.band.f_lo_hz))
+    )
+    f_psd, psd = welch(view.data, fs=view.fs_hz, nperseg=nperseg, axis=0)
+    keep = (f_psd >= xlim[0]) & (f_psd <= xlim[1])
+    twin = ax.twinx()
+    mean_psd = psd[keep].mean(axis=1)
+    twin.semilogy(f_psd[keep], mean_psd, color="0.8", lw=1.0, zorder=0)
+    twin.set_ylim(mean_psd.max() * 1e-4, mean_psd.max() * 3)
+    twin.tick_params(axis="y", colors="0.5")
+    ax.set_zorder(twin.get_zorder() + 1)
+    ax.patch.set_visible(False)
+    shown = (st.f_hz >= xlim[0]) & (st.f_hz <= xlim[1])
+    masks = (shown & ~st.physical, shown & st.physical & ~st.stable, shown & st.stable)
+    for mask, (label, marker, colour) in zip(masks, POLE_KINDS, strict=True):
+        ax.plot(
+            st.f_hz[mask],
+            st.order[mask],
+            marker,
+            ms=2 if marker == "." else 3,
+            mfc="none",
+            color=colour,
+            label=label,
+        )
+    ax.axvspan(st.band.f_lo_hz, st.band.f_hi_hz, color="tab:green", alpha=0.05)
+    ax.set_xlim(*xlim)
+    return twin
+
+
+def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
+    """Draw the stabilization diagrams of all bands to a PNG file.
+
+    Each band gets a panel (:func:`draw_stabilization`) from 0 Hz to its
+    anti-alias edge, with the selected modes as vertical lines, listed with
+    frequency and damping ratio.
+
+    Parameters
+    ----------
+    result : Identification
+        Anything with ``bands``, each having ``band``, ``fs_hz``, ``data`` and
+        ``stabilization`` (see :class:`features.identify.Identification`).
+    path : str or Path
+        Output PNG file, written atomically.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    bands = list(result.bands)
+    fig, axes = pyplot().subplots(1, len(bands), figsize=(6.5 * len(bands), 5.0), squeeze=False)
+    for ax, view in zip(axes[0], bands, strict=True):
+        twin = draw_stabilization(ax, view, (0.0, min(view.band.lowpass_hz, view.fs_hz / 2)))
+        twin.set_ylabel("mean PSD of channels ((m/s$^2$)$^2$/Hz)", color="0.5")
+        modes = view.stabilization.modes
+        for k, mode in enumerate(modes):
+            ax.axvline(
+                mode.f_hz, color="tab:red", lw=1.0, label="selected mode" if k == 0 else None
+            )
+        if modes:
+            # Close modes would overprint labels at their lines: list them in a box instead.
+            listing = "\n".join(f"{m.f_hz:.2f} Hz, \u03b6 {m.zeta:.2f}" for m in modes)
+            ax.text(
+                0.02,
+                0.98,
+                "selected:\n" + listing,
+                transform=ax.transAxes,
+                ha="left",
+                va="top",
+                fontsize=7,
+                color="tab:red",
+                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"},
+            )
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("model order (-)")
+        ax.set_title(f"{view.band.title()}, {view.fs_hz:g} Hz")
+        ax.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    return save_png(fig, path, dpi=120)
 
 
 # Corner positions in the plan view (x forward, y left), metres of the paper's car.

@@ -24,8 +24,8 @@ go through three steps:
    the best supported). The mode's frequency and damping ratio are the medians
    of its poles, its shape the mean of its poles' phase-aligned shapes.
 
-:func:`plot_stabilization` draws the diagram of every band over the power
-spectral density of the band signal.
+:func:`features.plots.plot_stabilization` draws the diagram of every band over
+the power spectral density of the band signal.
 """
 
 from __future__ import annotations
@@ -34,14 +34,11 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from features.plots import pyplot, save_png
 from features.preprocess import RIGID_BODY_PATTERN_NAMES, Band, BodyGeometry, Criteria
 from features.ssi import SsiResult
 
@@ -515,117 +512,3 @@ def stabilize(
     return Stabilization(
         band, criteria, order, index, f_hz, zeta, shapes, physical, tuple(groups), modes
     )
-
-
-class BandView(Protocol):
-    """What :func:`plot_stabilization` needs of one band's identification."""
-
-    band: Band
-    fs_hz: float
-    data: np.ndarray
-    stabilization: Stabilization
-
-
-class IdentificationView(Protocol):
-    """What :func:`plot_stabilization` needs of a whole identification."""
-
-    @property
-    def bands(self) -> Sequence[BandView]: ...
-
-
-def _plot_band(ax, view: BandView) -> None:
-    from scipy.signal import welch
-
-    st = view.stabilization
-    # Resolution of a tenth of the band's lower edge: smooth, yet finer than any peak.
-    nperseg = min(
-        view.data.shape[0], 2 ** int(np.ceil(np.log2(10 * view.fs_hz / view.band.f_lo_hz)))
-    )
-    f_psd, psd = welch(view.data, fs=view.fs_hz, nperseg=nperseg, axis=0)
-    in_view = (f_psd >= 0) & (f_psd <= min(view.band.lowpass_hz, view.fs_hz / 2))
-    twin = ax.twinx()
-    mean_psd = psd[in_view].mean(axis=1)
-    twin.semilogy(f_psd[in_view], mean_psd, color="0.8", lw=1.0, zorder=0)
-    twin.set_ylim(mean_psd.max() * 1e-4, mean_psd.max() * 3)
-    twin.set_ylabel("mean PSD of channels ((m/s$^2$)$^2$/Hz)", color="0.5")
-    twin.tick_params(axis="y", colors="0.5")
-    ax.set_zorder(twin.get_zorder() + 1)
-    ax.patch.set_visible(False)
-    shown = st.f_hz <= f_psd[in_view].max()
-    unstable = shown & st.physical & ~st.stable
-    ax.plot(
-        st.f_hz[shown & ~st.physical],
-        st.order[shown & ~st.physical],
-        ".",
-        ms=2,
-        color="0.75",
-        label="rejected",
-    )
-    ax.plot(
-        st.f_hz[unstable],
-        st.order[unstable],
-        "x",
-        ms=3,
-        color="tab:orange",
-        label="physical, not stable",
-    )
-    ax.plot(
-        st.f_hz[st.stable],
-        st.order[st.stable],
-        "o",
-        ms=3,
-        mfc="none",
-        color="tab:blue",
-        label="stable",
-    )
-    for k, mode in enumerate(st.modes):
-        ax.axvline(mode.f_hz, color="tab:red", lw=1.0, label="selected mode" if k == 0 else None)
-    if st.modes:
-        # Close modes would overprint labels at their lines: list them in a box instead.
-        listing = "\n".join(f"{m.f_hz:.2f} Hz, \u03b6 {m.zeta:.2f}" for m in st.modes)
-        ax.text(
-            0.02,
-            0.98,
-            "selected:\n" + listing,
-            transform=ax.transAxes,
-            ha="left",
-            va="top",
-            fontsize=7,
-            color="tab:red",
-            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"},
-        )
-    ax.axvspan(st.band.f_lo_hz, st.band.f_hi_hz, color="tab:green", alpha=0.05)
-    ax.set_xlim(0, f_psd[in_view].max())
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("model order (-)")
-    ax.set_title(f"{st.band.title()}, {view.fs_hz:g} Hz")
-    ax.legend(loc="lower right", fontsize=7)
-
-
-def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
-    """Draw the stabilization diagrams of all bands to a PNG file.
-
-    Each band gets a panel: poles as frequency vs model order (rejected, physical
-    but unstable, stable), the selected modes as vertical lines labelled with
-    frequency and damping ratio, and the mean power spectral density of the band
-    signal in light grey behind.
-
-    Parameters
-    ----------
-    result : Identification
-        Anything with ``bands``, each having ``band``, ``fs_hz``, ``data`` and
-        ``stabilization`` (see :class:`features.identify.Identification`).
-    path : str or Path
-        Output PNG file.
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    bands = list(result.bands)
-    fig, axes = pyplot().subplots(1, len(bands), figsize=(6.5 * len(bands), 5.0), squeeze=False)
-    for ax, view in zip(axes[0], bands, strict=True):
-        _plot_band(ax, view)
-    fig.tight_layout()
-    return save_png(fig, path, dpi=120)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -14,7 +13,7 @@ import numpy as np
 
 from features.analysis import Analysis
 from features.labels import BODY_LABELS, LABELS, WHEEL_LABELS
-from features.plots import plot_mode_shapes, pyplot, save_png
+from features.plots import draw_stabilization, plot_mode_shapes, pyplot, save_png
 from features.study.compute import (
     PAPER_SSI_BASELINE,
     InProcess,
@@ -209,38 +208,9 @@ def plot_modes_vs_pressure(result: StudyResult, labels: Sequence[str], path: Pat
 def _stabilization_panel(
     ax: Any, band: Any, analysis: Analysis, model: dict[str, ModelMode], xlim: tuple[float, float]
 ) -> None:
-    """One band's stabilization diagram over its mean PSD, model and selected modes marked."""
-    from scipy.signal import welch
-
-    st = band.stabilization
-    nperseg = min(
-        band.data.shape[0], 2 ** math.ceil(math.log2(10 * band.fs_hz / band.band.f_lo_hz))
-    )
-    f_psd, psd = welch(band.data, fs=band.fs_hz, nperseg=nperseg, axis=0)
-    keep = (f_psd >= xlim[0]) & (f_psd <= xlim[1])
-    twin = ax.twinx()
-    mean_psd = psd[keep].mean(axis=1)
-    twin.semilogy(f_psd[keep], mean_psd, color="0.75", lw=1.0)
-    twin.set_ylim(mean_psd.max() * 1e-3, mean_psd.max() * 2)
-    twin.tick_params(axis="y", labelsize=6, colors="0.5")
-    ax.set_zorder(twin.get_zorder() + 1)
-    ax.patch.set_visible(False)
-    shown = (st.f_hz >= xlim[0]) & (st.f_hz <= xlim[1])
-    kinds = (
-        (shown & ~st.physical, ".", "0.7", "rejected pole"),
-        (shown & st.physical & ~st.stable, "x", "tab:orange", "physical, not stable"),
-        (shown & st.stable, "o", SSI_COLOR, "stable pole"),
-    )
-    for mask, marker, colour, name in kinds:
-        ax.plot(
-            st.f_hz[mask],
-            st.order[mask],
-            marker,
-            ms=3 if marker != "." else 2,
-            mfc="none",
-            color=colour,
-            label=name,
-        )
+    """One band's stabilization diagram, with the model's modes and the selected ones marked."""
+    twin = draw_stabilization(ax, band, xlim)
+    twin.tick_params(axis="y", labelsize=6)
     for m in model.values():
         if xlim[0] <= m.f_hz <= xlim[1]:
             ax.axvline(m.f_hz, color=MODEL_COLOR, ls=":", lw=1.0)
@@ -263,7 +233,6 @@ def _stabilization_panel(
         color=PAPER_COLOR,
         bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "0.8"},
     )
-    ax.set_xlim(*xlim)
     ax.tick_params(labelsize=7)
 
 
@@ -303,7 +272,7 @@ def plot_stabilization_cases(result: StudyResult, path: Path) -> Path:
     handles += [
         plt.Line2D([], [], color=PAPER_COLOR, lw=1.2),
         plt.Line2D([], [], color=MODEL_COLOR, ls=":", lw=1),
-        plt.Line2D([], [], color="0.75", lw=1),
+        plt.Line2D([], [], color="0.8", lw=1),
     ]
     names += ["selected mode", "model pole", "mean PSD (right axis, (m/s$^2$)$^2$/Hz)"]
     fig.legend(handles, names, loc="lower center", ncol=6, fontsize=7, frameon=False)
