@@ -22,6 +22,7 @@ from scipy.signal import lfilter
 from features.analysis import real_shape
 from features.errors import FeaturesError, IdentificationError
 from features.identify import identify
+from features.plots import plot_stabilization
 from features.preprocess import (
     BODY,
     ROLL,
@@ -33,7 +34,7 @@ from features.preprocess import (
     output_maps,
 )
 from features.ssi import ssi_cov, ssi_cov_from_correlations, ssi_data
-from features.stabilization import mac, plot_stabilization, rigid_body_shares, span_mac
+from features.stabilization import mac, rigid_body_shares, span_mac
 from generator import modes_by_label, presets, simulate_drive
 
 MASSES_KG = np.array([2.0, 1.5, 1.0])
