@@ -126,7 +126,7 @@ def draw_stabilization(ax: Any, view: BandView, xlim: tuple[float, float]) -> An
             color=colour,
             label=label,
         )
-    ax.axvspan(st.band.f_lo_hz, st.band.f_hi_hz, color="tab:green", alpha=0.05)
+    ax.axvspan(view.band.f_lo_hz, view.band.f_hi_hz, color="tab:green", alpha=0.05)
     ax.set_xlim(*xlim)
     return twin
 
