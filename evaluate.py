@@ -19,17 +19,15 @@ the project's format and prints one line per file, or JSON with ``--json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from features.cli_support import (
+from common.cli import (
     CORRECTED,
     SENSOR_HIGHPASS_HELP,
     ArgumentParser,
@@ -41,92 +39,31 @@ from features.cli_support import (
     warn,
     whole_number,
 )
-from features.errors import FeaturesError
-from features.io import atomic_write_bytes
+from common.errors import ProjectError
+from common.io import atomic_write_bytes
+from common.workers import keep_freed_memory
+from features.recording import CHANNELS
 from features.vector import SCHEMA
-from features.workers import keep_freed_memory
-from generator.dataset import (
-    Dataset,
-    DatasetConfig,
-    cached,
-    code_fingerprint,
-    episode_seeds,
-    load,
-)
-from generator.params import ParameterError
+from generator.dataset import code_fingerprint, load
 from models.baseline import ThresholdBaseline
-from models.checkpoint import load_checkpoint, training_setup
-from models.metrics import operating_points, scores, table
-from models.plots import plot_confusion, plot_deflation, plot_detection
-from train import CACHE_DIR, default_ranges
-
-# -- defaults -----------------------------------------------------------------------------------
-TEST_EPISODES = 1000
-HARD_EPISODES = 500
-TEST_SEED = 3000  # disjoint from train.py's 1000 and 2000
-UNSEEN_CARS_SEED = 4000
-ROAD_E_SEED = 5000
-UNSEEN_CARS = (10_000, 10_050)  # car ids never in train.py's pool
-# ------------------------------------------------------------------------------------------------
-
-PROG = "evaluate.py"
-METRICS, CONFUSION, DETECTION, DEFLATION = (
-    "metrics.json",
-    "confusion_matrices.png",
-    "detection_vs_deflation.png",
-    "deflation_pred_vs_true.png",
+from models.checkpoint import load_checkpoint
+from models.config import CACHE_DIR, TrainedSetup
+from models.diagnosis import diagnose_files
+from models.metrics import table
+from models.scorecard import (
+    METRICS,
+    REPORT_FILES,
+    default_splits,
+    other_code,
+    score_splits,
+    shared_episodes,
+    split_warnings,
 )
-REPORT_FILES = (METRICS, CONFUSION, DETECTION, DEFLATION)
-"""What ``--report`` receives."""
-ERRORS = (ParameterError, FeaturesError, OSError, ValueError)  # user-input errors: one line each
-FEATURE_GROUPS = {
-    "body modes": ("bounce.", "pitch.", "roll."),
-    "wheel-hop modes": ("wheel_",),
-    "record level (rms, residual)": ("rms_", "energy_residual"),
-    "axle forces": ("axle.", "axle_", "front_axle.", "rear_axle."),
-    "sensor gains": ("gain_",),
-}
-"""Feature groups of the shuffle test (name prefixes); every feature is in one group."""
 
-
-def default_splits(args: argparse.Namespace, train_config: dict[str, Any]) -> dict[str, Dataset]:
-    """The three default test splits, with the training run's window, sample rate,
-    base vehicle and randomisation."""
-    preset, trained, duration, fs = training_setup(train_config)
-    base = trained or default_ranges()
-    unseen = dataclasses.replace(base, car_ids=UNSEEN_CARS)
-    road_e = dataclasses.replace(base, road_classes=("E",))
-    specs = {
-        "test": (args.episodes, TEST_SEED, base),
-        "unseen_cars": (HARD_EPISODES, UNSEEN_CARS_SEED, unseen),
-        "road_E": (HARD_EPISODES, ROAD_E_SEED, road_e),
-    }
-    return {
-        name: cached(
-            DatasetConfig(
-                episodes=n, seed=seed, duration_s=duration, fs_hz=fs, preset=preset, ranges=ranges
-            ),
-            args.cache_dir,
-            name,
-            workers=args.workers,
-        )
-        for name, (n, seed, ranges) in specs.items()
-    }
-
-
-def score(model: Any, data: Dataset) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    """Metrics of ``model`` on ``data``, with its predicted labels and deflations."""
-    x = data.features
-    start = time.perf_counter()
-    label, deflation = model.predict(x), model.predict_deflation(x)
-    elapsed = time.perf_counter() - start
-    wheels = model.predict_wheel_deflations(x)
-    result = scores(data.arrays["label"], data.arrays["deflation_pct"], label, deflation, wheels)
-    result["inference_ms_per_drive"] = 1e3 * elapsed / max(len(x), 1)
-    result["operating_points"] = operating_points(
-        data.arrays["label"], data.arrays["deflation_pct"], model.fault_score(x)
-    )
-    return result, label, deflation
+TEST_EPISODES = 1000
+"""Drives of the default in-distribution test split."""
+PROG = "evaluate.py"
+ERRORS = (ProjectError, OSError, ValueError)  # user-input errors: one line each
 
 
 def _pct(x: float) -> str:
@@ -138,125 +75,8 @@ def _operating(point: dict[str, Any]) -> str:
     return f"{_pct(point['detection_rate'])} ({_pct(point['false_alarm_rate'])})"
 
 
-def permutation_importance(model: Any, data: Dataset, seed: int = 0) -> dict[str, float]:
-    """Drop of macro-F1 when a feature group's columns are shuffled across drives."""
-    x = data.features
-    truth = data.arrays["label"]
-    base = scores(truth, data.arrays["deflation_pct"], model.predict(x), model.predict_deflation(x))
-    rng = np.random.default_rng(seed)
-    out = {}
-    for group, prefixes in FEATURE_GROUPS.items():
-        cols = [k for k, name in enumerate(SCHEMA.names) if name.startswith(prefixes)]
-        shuffled = x.copy()
-        shuffled[:, cols] = x[rng.permutation(len(x))][:, cols]
-        f1 = scores(
-            truth,
-            data.arrays["deflation_pct"],
-            model.predict(shuffled),
-            model.predict_deflation(shuffled),
-        )["macro_f1"]
-        out[group] = base["macro_f1"] - f1
-    return out
-
-
-def ssi_ms_per_window(duration_s: float, fs_hz: float, n: int = 5) -> float:
-    """Time to compute the SSI features of one simulated window (ms, median of ``n``).
-
-    ``analyse`` runs on one BLAS thread itself (:mod:`features.blas`).
-    """
-    from features.vector import extract_features
-    from generator.env import TyreFaultEnv
-
-    env = TyreFaultEnv(duration_s=duration_s, fs_hz=fs_hz)
-    times = []
-    for seed in range(n):
-        raw, _ = env.reset(seed=seed)
-        start = time.perf_counter()
-        extract_features(raw.astype(np.float64), fs_hz)
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
-
-
-def shared_episodes(config: dict[str, Any], data: Dataset, split: str) -> int:
-    """Episodes of ``data`` that were in the model's ``split`` ("train", "val" or "calibration").
-
-    Episode seeds depend on a dataset's master seed and index alone
-    (:func:`generator.dataset.episode_seeds`), so the checkpoint's record of the
-    split's seed and size is enough to rebuild them; 0 when it holds none.
-    """
-    meta = config.get(f"{split}_meta")
-    seeds = data.arrays.get("episode_seed")
-    if not meta or seeds is None:
-        return 0
-    return np.intersect1d(seeds, episode_seeds(meta["seed"], 0, meta["episodes"])).size
-
-
-def other_code(trained: str | None, used: str | None) -> bool:
-    """True if both code fingerprints are known and differ: the features of the model's
-    training data and the ones it is given were made by different code."""
-    return None not in (trained, used) and trained != used
-
-
-def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdBaseline) -> int:
-    splits = {"test": load(args.data)} if args.data else default_splits(args, model.config_)
-    report: dict[str, Any] = {"model_path": str(args.model), "splits": {}}
-    for name, data in splits.items():
-        data.require_schema(SCHEMA)
-        if shared := shared_episodes(model.config_, data, "train"):
-            raise UsageError(
-                f"{data.path}: {shared} of its {len(data)} episodes are in the model's training "
-                "data; score it on a split made with another --seed"
-            )
-        window = (data.meta["config"].get("duration_s"), data.meta["config"].get("fs_hz"))
-        trained = (model.config_.get("duration_s"), model.config_.get("fs"))
-        if None not in (*window, *trained) and window != trained:
-            warn(
-                data.path,
-                f"windows of {window[0]:g} s at {window[1]:g} Hz, the model was trained on "
-                f"{trained[0]:g} s at {trained[1]:g} Hz: scores not comparable",
-            )
-        if other_code(model.config_.get("code_fingerprint"), data.meta.get("code_fingerprint")):
-            warn(
-                data.path,
-                "made by other generator/features code than the model's training data: "
-                "retrain, or score data of the training code, for comparable scores",
-            )
-        roles = {
-            "val": "validation drives (early stopping, alarm threshold)",
-            "calibration": "calibration drives (alarm threshold)",
-        }
-        for split, role in roles.items():
-            if shared := shared_episodes(model.config_, data, split):
-                warn(
-                    data.path,
-                    f"{shared} of its {len(data)} episodes are the model's {role}: "
-                    "its scores are optimistic",
-                )
-        m, _, m_defl = score(model, data)
-        b, _, b_defl = score(baseline, data)
-        report["splits"][name] = {"path": data.path, "model": m, "baseline": b}
-        if name == "test":
-            folder = Path(args.report)
-            named = {"model": m, "baseline": b}
-            plot_confusion(named, folder / CONFUSION)
-            plot_detection(named, folder / DETECTION)
-            truth, label = data.arrays["deflation_pct"], data.arrays["label"]
-            pairs = {}
-            for key, mdl, defl in (("model", model, m_defl), ("baseline", baseline, b_defl)):
-                ok = (label > 0) & (mdl.predict(data.features) == label)
-                pairs[key] = (truth[ok], defl[ok])
-            plot_deflation(pairs, folder / DEFLATION)
-            report["importance_macro_f1_drop"] = {
-                "model": permutation_importance(model, data),
-                "baseline": permutation_importance(baseline, data),
-            }
-    meta = next(iter(splits.values())).meta["config"]
-    report["ssi_features_ms_per_window"] = ssi_ms_per_window(meta["duration_s"], meta["fs_hz"])
-    folder = Path(args.report)
-    atomic_write_bytes(folder / METRICS, json.dumps(report, indent=2).encode())
-    if args.json:
-        print(json.dumps(report, indent=2))
-        return 0
+def print_scorecard(report: dict[str, Any]) -> None:
+    """The report of :func:`models.scorecard.score_splits` as tables on stdout."""
     for name, result in report["splits"].items():
         print(f"\n{name} ({result['model']['n']} drives, {result['path']})")
         print(table({"model": result["model"], "baseline": result["baseline"]}))
@@ -272,8 +92,81 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
             base_drop = report["importance_macro_f1_drop"]["baseline"][group]
             print(f"  {group:30s} model {drop:+.3f}   baseline {base_drop:+.3f}")
     print(f"\nSSI features per window: {report['ssi_features_ms_per_window']:.1f} ms")
+
+
+def print_diagnoses(results: list[dict[str, Any]], modes: bool) -> None:
+    """One line per file (errors on stderr), its warnings, and with ``modes`` its modes."""
+    for r in results:
+        if r["error"]:
+            print(f"{r['file']}: error: {r['error']}", file=sys.stderr)
+            continue
+        confidence = r["probabilities"][r["wheel"]]
+        flag = "  [out of distribution]" if r["out_of_distribution"] else ""
+        print(
+            f"{r['file']}: {r['wheel']}, deflation {r['deflation_pct']:.1f} %, "
+            f"confidence {confidence:.2f} over {r['windows']} window(s){flag}"
+        )
+        for w in r["warnings"]:
+            print(f"  warning: {w}")
+        if modes:
+            for m in r["modes"]:
+                shape = " ".join(f"{m['shape'][c]:+.2f}" for c in CHANNELS)
+                print(
+                    f"    {m['label'] or '-':9s} {m['f_hz']:7.3f} Hz  zeta {m['zeta']:.3f}"
+                    f"  energy {m['energy_pct']:6.2f} %  shape {shape}"
+                )
+
+
+def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdBaseline) -> int:
+    setup = TrainedSetup.from_config(model.config_)
+    splits = (
+        {"test": load(args.data)}
+        if args.data
+        else default_splits(setup, args.episodes, args.cache_dir, args.workers)
+    )
+    for data in splits.values():
+        data.require_schema(SCHEMA)
+        if shared := shared_episodes(setup, data, "train"):
+            raise UsageError(
+                f"{data.path}: {shared} of its {len(data)} episodes are in the model's training "
+                "data; score it on a split made with another --seed"
+            )
+        for message in split_warnings(setup, data):
+            warn(data.path, message)
+    report = {"model_path": str(args.model), **score_splits(model, baseline, splits, args.report)}
+    folder = Path(args.report)
+    atomic_write_bytes(folder / METRICS, json.dumps(report, indent=2).encode())
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print_scorecard(report)
     print(f"wrote {folder / METRICS} and plots")
     return 0
+
+
+def diagnose_csv(args: argparse.Namespace, model: Any) -> int:
+    if other_code(TrainedSetup.from_config(model.config_).code_fingerprint, code_fingerprint()):
+        warn(
+            args.model,
+            "trained on features of other generator/features code than this version's: "
+            "retrain for verdicts you can rely on",
+        )
+    baseline_path = Path(args.model).parent / "baseline.json"
+    predictor = ThresholdBaseline.load(baseline_path) if args.baseline else model
+    results = diagnose_files(
+        args.csv,
+        predictor,
+        model,
+        fs_hz=args.fs,
+        units=args.units,
+        scale=args.scale_factors,
+        sensor_highpass_hz=args.sensor_highpass_hz,
+    )
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print_diagnoses(results, args.modes)
+    return 1 if any(r["error"] for r in results) else 0
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -332,19 +225,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     keep_freed_memory()  # this process makes the datasets with --workers 1
     model = load_checkpoint(args.model)
-    baseline_path = Path(args.model).parent / "baseline.json"
     if args.csv:
-        from models.recordings import diagnose_files
-
-        if other_code(model.config_.get("code_fingerprint"), code_fingerprint()):
-            warn(
-                args.model,
-                "trained on features of other generator/features code than this version's: "
-                "retrain for verdicts you can rely on",
-            )
-        predictor = ThresholdBaseline.load(baseline_path) if args.baseline else model
-        return diagnose_files(args, predictor, model)
-    return evaluate_datasets(args, model, ThresholdBaseline.load(baseline_path))
+        return diagnose_csv(args, model)
+    baseline = ThresholdBaseline.load(Path(args.model).parent / "baseline.json")
+    return evaluate_datasets(args, model, baseline)
 
 
 if __name__ == "__main__":

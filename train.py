@@ -11,21 +11,19 @@ healthy drives that, with the validation split's healthy drives, sets the alarm
 threshold (``--calibration`` gives one, ``--calibration-episodes 0`` or a given
 ``--val`` without it leaves the validation split's alone). With ``--train`` the
 default validation and calibration splits drive the training file's fleet and
-roads (its randomisation ranges). Splits use disjoint
-master seeds (train 1000, validation 2000, calibration 2500; evaluate.py's test
-split 3000), so no scenario is in two of them. Writes ``runs/<name>/model.pt``
-(the network, its normaliser, feature schema, alarm threshold, configuration
-and validation metrics) and ``runs/<name>/baseline.json``, and prints the
+roads (its randomisation ranges). Splits use disjoint master seeds
+(:data:`models.config.SPLIT_SEEDS`), so no scenario is in two of them; the run's
+configuration is :class:`models.config.TrainConfig`, an option a field. Writes
+``runs/<name>/model.pt`` (the network, its normaliser, feature schema, alarm
+threshold, configuration and validation metrics) and ``runs/<name>/baseline.json``, and prints the
 validation scores of both.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
 import json
-import os
 import sys
 import time
 import warnings
@@ -33,60 +31,41 @@ from pathlib import Path
 
 import numpy as np
 
-from features.cli_support import (
+from common.cli import (
     ArgumentParser,
     UsageError,
+    add_dataclass_options,
     output_folder,
     run_main,
     warn,
-    whole_number,
 )
-from features.errors import FeaturesError
-from features.io import atomic_write_bytes
+from common.errors import ProjectError
+from common.io import atomic_write_bytes
+from common.workers import keep_freed_memory
 from features.vector import SCHEMA
-from features.workers import keep_freed_memory
 from generator.dataset import Dataset, DatasetConfig, cached, load
-from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges, ranges_from_dict
 from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
+from models.config import SPLIT_SEEDS, TrainConfig, default_ranges, run_record
 from models.metrics import scores, table
 
-# -- defaults (each is a command-line option) -------------------------------------------------
-TRAIN_EPISODES = 8000
-VAL_EPISODES = 1000
-TRAIN_SEED = 1000  # master seeds of the splits: never shared (evaluate.py uses 3000)
-VAL_SEED = 2000
-CALIBRATION_EPISODES = 3000  # healthy drives that set the alarm threshold, with val's healthy ones
-CALIBRATION_SEED = 2500
-DURATION_S = 60.0  # window length of one drive (s)
-FS_HZ = 200.0
-CAR_POOL = (0, 50)  # training fleet: cars 0-49 of the pool; evaluate.py's unseen cars are others
-MAX_EPOCHS = 300
-SEED = 0
-CACHE_DIR = ".cache/datasets"
-OUT_DIR = "runs"
-NAME = "default"
-# ----------------------------------------------------------------------------------------------
-
 PROG = "train.py"
-ERRORS = (ParameterError, FeaturesError, OSError, ValueError)  # user-input errors: one line each
+ERRORS = (ProjectError, OSError, ValueError)  # user-input errors: one line each
 
 
-def default_ranges(car_pool: tuple[int, int] = CAR_POOL) -> ScenarioRanges:
-    """Randomisation of the default splits: the environment's ranges over a pool of cars."""
-    return ScenarioRanges(car_ids=car_pool)
-
-
-def default_split(
-    name: str, episodes: int, seed: int, args: argparse.Namespace, ranges: ScenarioRanges
-) -> Dataset:
-    """A default split, generated once and then reused from the cache."""
-    config = DatasetConfig(
-        episodes=episodes, seed=seed, duration_s=args.duration_s, fs_hz=args.fs, ranges=ranges
+def default_split(name: str, episodes: int, config: TrainConfig, ranges: ScenarioRanges) -> Dataset:
+    """A default split (seed :data:`~models.config.SPLIT_SEEDS`), generated once and
+    then reused from the cache."""
+    data_config = DatasetConfig(
+        episodes=episodes,
+        seed=SPLIT_SEEDS[name],
+        duration_s=config.duration_s,
+        fs_hz=config.fs,
+        ranges=ranges,
     )
-    return cached(config, args.cache_dir, name, workers=args.workers)
+    return cached(data_config, config.cache_dir, name, workers=config.workers)
 
 
 def targets(data: Dataset) -> np.ndarray:
@@ -133,84 +112,57 @@ def check_disjoint_and_alike(splits: dict[str, Dataset]) -> None:
             )
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
+def parse_args(argv: list[str] | None) -> TrainConfig:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    parser.add_argument("--train", help="training dataset (.npz); default: generated and cached")
-    parser.add_argument("--val", help="validation dataset (.npz); default: generated and cached")
-    parser.add_argument(
-        "--calibration",
-        help="dataset (.npz) whose healthy drives set the alarm threshold with the validation "
-        "split's; default: generated and cached when --val is not given",
-    )
-    parser.add_argument("--out-dir", default=OUT_DIR)
-    parser.add_argument("--name", default=NAME, help="run name: writes OUT_DIR/NAME/")
-    parser.add_argument("--epochs", type=whole_number(1), default=MAX_EPOCHS, help="maximum epochs")
-    parser.add_argument(
-        "--seed", type=whole_number(0), default=SEED, help="seed of the network's training"
-    )
-    parser.add_argument("--device", default="cpu", help="cpu or cuda (if available)")
-    parser.add_argument("--train-episodes", type=whole_number(1), default=TRAIN_EPISODES)
-    parser.add_argument("--val-episodes", type=whole_number(1), default=VAL_EPISODES)
-    parser.add_argument(
-        "--calibration-episodes",
-        type=whole_number(0),
-        default=CALIBRATION_EPISODES,
-        help="healthy drives of the default calibration split (0: none)",
-    )
-    parser.add_argument("--duration-s", type=float, default=DURATION_S)
-    parser.add_argument("--fs", type=float, default=FS_HZ)
-    parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
-    parser.add_argument("--cache-dir", default=CACHE_DIR)
-    args = parser.parse_args(argv)
-    if not args.name or Path(args.name).name != args.name or args.name in (".", ".."):
-        raise UsageError(f"--name must be a plain folder name, got {args.name!r}")
+    add_dataclass_options(parser, TrainConfig)
+    config = TrainConfig(**vars(parser.parse_args(argv)))
+    if not config.name or Path(config.name).name != config.name or config.name in (".", ".."):
+        raise UsageError(f"--name must be a plain folder name, got {config.name!r}")
     output_folder(
-        str(Path(args.out_dir) / args.name),
+        str(Path(config.out_dir) / config.name),
         "--out-dir/--name",
         ("model.pt", "baseline.json", "history.json"),
     )
-    if not (args.train and args.val):
-        output_folder(args.cache_dir, "--cache-dir")
-    if args.device not in ("cpu", "cuda"):
-        raise UsageError(f"--device must be cpu or cuda, got {args.device!r}")
-    if args.device == "cuda":
+    if not (config.train and config.val):
+        output_folder(config.cache_dir, "--cache-dir")
+    if config.device == "cuda":
         import torch
 
         if not torch.cuda.is_available():
             raise UsageError("--device cuda: no CUDA device is available here")
-    return args
+    return config
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    config = parse_args(argv)
     started = time.perf_counter()
     keep_freed_memory()  # this process makes the datasets with --workers 1
 
     # 1. Data: the given splits, or the default ones (generated once, then cached), the
     #    default validation and calibration splits drawn from the training data's fleet.
-    if args.train:
-        train = load(args.train)
+    if config.train:
+        train = load(config.train)
         ranges = ranges_from_dict(train.meta["config"]["ranges"])
     else:
         ranges = default_ranges()
-        train = default_split("train", args.train_episodes, TRAIN_SEED, args, ranges)
+        train = default_split("train", config.train_episodes, config, ranges)
     # The windows the model is made for are the training data's (evaluate.py and the
     # CSV diagnosis cut recordings to them), whatever --fs and --duration-s say.
-    args.fs, args.duration_s = train.meta["config"]["fs_hz"], train.meta["config"]["duration_s"]
+    config.fs, config.duration_s = train.meta["config"]["fs_hz"], train.meta["config"]["duration_s"]
     val = (
-        load(args.val)
-        if args.val
-        else default_split("val", args.val_episodes, VAL_SEED, args, ranges)
+        load(config.val)
+        if config.val
+        else default_split("val", config.val_episodes, config, ranges)
     )
     # Healthy drives for the alarm threshold besides the validation split's: the given
     # ones, or (with the default validation split) a generated split of healthy drives.
     calibration = None
-    if args.calibration:
-        calibration = load(args.calibration)
-    elif not args.val and args.calibration_episodes:
+    if config.calibration:
+        calibration = load(config.calibration)
+    elif not config.val and config.calibration_episodes:
         healthy_only = dataclasses.replace(ranges, healthy_share=1.0)
         calibration = default_split(
-            "calibration", args.calibration_episodes, CALIBRATION_SEED, args, healthy_only
+            "calibration", config.calibration_episodes, config, healthy_only
         )
     named = {"training data": train, "validation split": val, "calibration split": calibration}
     splits = {name: d for name, d in named.items() if d is not None}
@@ -239,8 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from tqdm import tqdm
 
-    model = TyreFaultClassifier(device=args.device, max_epochs=args.epochs, seed=args.seed)
-    with tqdm(total=args.epochs, desc="training", unit="epoch", file=sys.stderr) as bar:
+    model = TyreFaultClassifier(device=config.device, max_epochs=config.epochs, seed=config.seed)
+    with tqdm(total=config.epochs, desc="training", unit="epoch", file=sys.stderr) as bar:
 
         def progress(epoch: int, train_loss: float, val_loss: float) -> None:
             bar.set_postfix(train=f"{train_loss:.3f}", val=f"{val_loss:.3f}")
@@ -266,8 +218,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # 4. Validation scores, then the artefacts.
     metrics = {"model": evaluate_on(model, val), "baseline": evaluate_on(baseline, val)}
-    out = Path(args.out_dir) / args.name
-    config = {
+    out = Path(config.out_dir) / config.name
+    data = {
         "train": train.path,
         "val": val.path,
         "train_meta": train.meta["config"],
@@ -275,12 +227,14 @@ def main(argv: list[str] | None = None) -> int:
         "calibration": None if calibration is None else calibration.path,
         "calibration_meta": None if calibration is None else calibration.meta["config"],
         "code_fingerprint": train.meta.get("code_fingerprint"),
+    }
+    fit = {
         "epochs_run": len(model.history_),
         "best_epoch": model.best_epoch_,
         "torch_threads": torch.get_num_threads(),
-        **{k: v for k, v in vars(args).items() if k not in ("train", "val", "calibration")},
     }
-    save_checkpoint(model, out / "model.pt", config=config, metrics=metrics)
+    record = run_record(config, data, fit)
+    save_checkpoint(model, out / "model.pt", config=record, metrics=metrics)
     baseline.save(out / "baseline.json")
     atomic_write_bytes(out / "history.json", json.dumps(model.history_).encode())
     in_sample = "" if calibration is None else " and the calibration split's"

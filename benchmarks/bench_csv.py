@@ -16,13 +16,13 @@ from pathlib import Path
 
 from _common import median_seconds
 
-from features.cli_support import ArgumentParser, run_main, whole_number
+from common.cli import ArgumentParser, run_main, whole_number
 from features.errors import FeaturesError
 from features.recording import Recording, read_recording, write_recording
 from generator import presets, simulate_drive
 from generator.params import ParameterError
 from models.checkpoint import load_checkpoint
-from models.recordings import diagnose
+from models.diagnosis import diagnose
 
 
 def main(argv: list[str] | None = None) -> int:

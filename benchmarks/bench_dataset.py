@@ -1,7 +1,7 @@
 """End-to-end dataset throughput: simulation + SSI features of 60 s drives at 200 Hz.
 
 Reports episodes per second with 1 and 2 local workers (one BLAS thread each and
-:func:`features.workers.keep_freed_memory`, in this process for the 1-worker run too),
+:func:`common.workers.keep_freed_memory`, in this process for the 1-worker run too),
 the size of a 10,000-episode features file, extrapolated from the measured
 file, and where one worker's time goes (simulation of a drive against its SSI
 features, medians over 20 episodes). The baseline is the 1-worker run of the
@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
 
+from common.workers import keep_freed_memory
 from features.vector import extract_features
-from features.workers import keep_freed_memory
 from generator.dataset import DatasetConfig, generate, save
 from generator.env import TyreFaultEnv
 

@@ -18,7 +18,7 @@ import os
 import tempfile
 import time
 
-from features.study import StudyConfig, run_study
+from study import StudyConfig, run_study
 
 
 def _cpu_s() -> float:

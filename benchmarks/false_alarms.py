@@ -22,12 +22,13 @@ import sys
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
 
-from features.cli_support import ArgumentParser, run_main, whole_number
+from common.cli import ArgumentParser, run_main, whole_number
 from features.errors import FeaturesError
 from generator.dataset import DatasetConfig, generate
 from generator.params import ParameterError
 from generator.scenario import ScenarioRanges
-from models.checkpoint import load_checkpoint, training_setup
+from models.checkpoint import load_checkpoint
+from models.config import TrainedSetup
 
 PROG = "benchmarks/false_alarms.py"
 TARGET = 0.02
@@ -51,8 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     model = load_checkpoint(args.model)
-    preset, base, window_s, fs_hz = training_setup(model.config_)
-    base = base or ScenarioRanges()
+    setup = TrainedSetup.from_config(model.config_)
+    preset, window_s, fs_hz = setup.preset, setup.duration_s, setup.fs_hz
+    base = setup.ranges or ScenarioRanges()
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,

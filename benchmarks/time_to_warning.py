@@ -30,14 +30,15 @@ import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
 from false_alarms import wilson_interval
 
-from features.cli_support import ArgumentParser, run_main, whole_number
+from common.cli import ArgumentParser, run_main, whole_number
+from common.workers import prepare_worker
 from features.errors import FeaturesError
 from features.vector import extract_features
-from features.workers import prepare_worker
 from generator.env import TyreFaultEnv
 from generator.params import CORNERS, ParameterError
 from generator.scenario import ScenarioRanges, draw_scenario
-from models.checkpoint import load_checkpoint, training_setup
+from models.checkpoint import load_checkpoint
+from models.config import TrainedSetup
 from models.metrics import confirmed_warnings
 
 PROG = "benchmarks/time_to_warning.py"
@@ -82,8 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     model = load_checkpoint(args.model)
-    preset, base, window_s, fs_hz = training_setup(model.config_)
-    base = base or ScenarioRanges()
+    setup = TrainedSetup.from_config(model.config_)
+    preset, window_s, fs_hz = setup.preset, setup.duration_s, setup.fs_hz
+    base = setup.ranges or ScenarioRanges()
 
     def spec(pinned: dict, speed: tuple[float, float | None], minutes: float) -> DriveSpec:
         lo, hi = max(speed[0], base.speed_kmh[0]), speed[1] or base.speed_kmh[1]

@@ -8,8 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from features.analysis import Analysis, analyse
-from features.cli_support import (
+from common.cli import (
     CORRECTED,
     SENSOR_HIGHPASS_HELP,
     ArgumentParser,
@@ -20,16 +19,15 @@ from features.cli_support import (
     warn,
     whole_number,
 )
-from features.errors import FeaturesError, IdentificationError
+from common.errors import ProjectError
+from features.analysis import Analysis, analyse
+from features.errors import IdentificationError
 from features.plots import plot_mode_shapes, plot_stabilization
-from features.preprocess import rate_fits_bands
-from features.recording import CHANNELS, read_recording, resample
+from features.recording import CHANNELS, analysis_samples, read_recording
 from features.ssi import METHODS
 
 PROG = "python -m features"
-ERRORS = (FeaturesError, OSError)  # user-input errors: one line each
-RESAMPLED_FS_HZ = 200.0
-"""Rate (Hz) a record is resampled to when the bands cannot use its own (333.3 Hz)."""
+ERRORS = (ProjectError, OSError)  # user-input errors: one line each
 
 
 def _parser() -> ArgumentParser:
@@ -52,8 +50,8 @@ def _parser() -> ArgumentParser:
 
 
 def _study_parser(sub) -> None:
-    from features.study import StudyConfig
     from generator import presets
+    from study import StudyConfig
 
     d = StudyConfig()
     study = sub.add_parser(
@@ -134,10 +132,9 @@ def _ssi(args) -> int:
     )
     for warning in recording.warnings:
         warn(recording.source, warning)
-    acc, fs_hz = recording.acc, recording.fs_hz
-    if not rate_fits_bands(fs_hz):
-        acc, fs_hz = resample(recording, RESAMPLED_FS_HZ), RESAMPLED_FS_HZ
-        warn(recording.source, f"resampled from {recording.fs_hz:g} Hz to {fs_hz:g} Hz")
+    acc, fs_hz, resampled = analysis_samples(recording)
+    if resampled:
+        warn(recording.source, resampled)
     try:
         analysis = analyse(acc, fs_hz, method=args.method)
     except IdentificationError as exc:
@@ -183,7 +180,8 @@ def _numbers(text: str, option: str) -> tuple[float, ...]:
 def _study(args) -> int:
     from tqdm import tqdm
 
-    from features.study import (
+    from common.workers import keep_freed_memory
+    from study import (
         DEFAULT_SENSITIVITY_DURATIONS_S,
         FIGURES,
         StudyConfig,
@@ -191,7 +189,6 @@ def _study(args) -> int:
         format_summary,
         run_study,
     )
-    from features.workers import keep_freed_memory
 
     keep_freed_memory()  # this process does the work with --workers 1
 

@@ -5,8 +5,10 @@ feature-extraction failure at once; the concrete classes also derive from
 :class:`ValueError` because each one reports input that cannot be processed.
 """
 
+from common.errors import ProjectError
 
-class FeaturesError(Exception):
+
+class FeaturesError(ProjectError):
     """Base class of every error raised by :mod:`features`."""
 
 

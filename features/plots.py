@@ -13,7 +13,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from features.io import atomic_path
+from common.io import atomic_path
 from features.preprocess import Band
 from features.stabilization import Stabilization
 

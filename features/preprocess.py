@@ -7,66 +7,14 @@ each band with its own filter, sample rate and block rows: in a single
 identification over 0-20 Hz the body modes carry most of the correlation energy
 and the fast-decaying wheel-hop correlations (gone after about 0.07 s) are lost.
 
-Filters and their poles
------------------------
-Any filter in front of SSI becomes part of the identified system. The choices
-below keep that harmless:
-
-* **Anti-alias low-pass + decimation**: a linear-phase FIR (Kaiser window)
-  applied polyphase by :func:`scipy.signal.resample_poly`, which compensates
-  its delay (zero phase). An FIR filter has no poles other than ``z = 0``
-  (continuous ``lambda -> -inf``), so it cannot create a resonance; the poles
-  SSI sees at ``z = 0`` come out with damping ratios near 1 or as real poles
-  and are rejected by the damping cap.
-* **High-pass** (wheel band only, to take the body modes out): a Butterworth
-  filter, applied once, causally. All poles of an analogue Butterworth
-  prototype lie on the circle ``|lambda| = 2 pi f_c``, so the filter's poles
-  sit at the single frequency ``f_c`` (to within the bilinear warping), well
-  below the band's selection window, where they are rejected by frequency.
-  Zero-phase filtering (``filtfilt``) would buy nothing: SSI-cov sees only the
-  power spectrum, and one filter applied to every channel leaves the phases
-  between channels, hence the mode shapes, unchanged; ``filtfilt`` would only
-  square the response and double every filter pole.
-
-The modes' own poles remain poles of the filtered signal (the filter's output
-is the cascade of vehicle and filter), so a model of sufficient order recovers
-their frequencies and damping ratios without bias from the filter;
-``tests/test_ssi.py`` checks this on an analytic chain (damping ratios with and
-without the band filter agree).
-
-Wheel space (wheel band)
-------------------------
-Far above the body modes the body is mass-controlled: the four corner
-accelerations are those of a rigid body, ``y = G q`` (``G`` the 4 x 3 corner
-geometry, ``q`` heave, pitch and roll accelerations), so they span only three
-dimensions (the warp pattern ``(1, -1, -1, 1)`` carries sensor noise only) and a
-hopping wheel ``i`` shows as column ``i`` of the corner mobility ``G M_b^-1
-G^T``. These four wheel templates are strongly non-orthogonal in corner
-coordinates (MAC up to 0.55; roll, with the smallest inertia, dominates every
-one), and ``G M_b^-1 G^T`` has rank 3, so no exact modal filter ``T^-1 y``
-exists. The wheel band is therefore identified in *wheel space*: ``W y = S M_b
-G^+ y``, the generalised suspension forces (total force, pitch and roll
-moments) with each lever-arm coordinate scaled by its RMS arm (``S``). There
-the templates become the cube vertices ``(1, +-1, +-1)`` (pairwise MAC 1/9):
-every wheel weighs equally in the SVD of SSI-cov instead of the roll pattern
-dominating, the noise-only warp channel is dropped, and poles can be grouped
-by the wheel that dominates their shape (:mod:`features.stabilization`). The
-identified models are mapped back to the corners (``C -> W^+ C``) so that
-shapes and energies stay corner quantities. The linear output map leaves the
-poles of the system unchanged.
-
-Block rows and the wheelbase delay
-----------------------------------
-The rear wheels see the front wheels' road ``tau = wheelbase / speed`` later
-(0.25 s at 40 km/h, 0.11 s at 90 km/h for the 2.8 m model). The output
-correlations at lags longer than ``tau`` have the exact modal form
-``C A^(k-1) G`` of a white-noise-driven system; at shorter lags the delayed
-input adds a term that is not a free decay. In the wheel band that term lies in
-the cross-correlations of the front and the rear axle forces, which each see
-one axle's wheels only: the band sets them to zero before SSI
-(:func:`axle_decoupled`, ``decouple_axles``). The body modes move both axles
-at once; the body band may skip the first lags instead (``lag_offset_s``; see
-:class:`Band`).
+Any filter in front of SSI becomes part of the identified system: the anti-alias
+FIR has no poles but ``z = 0`` and the wheel band's Butterworth high-pass puts its
+poles at its cut-off, below the selection window, so neither makes a mode. The
+wheel band is identified in *wheel space*, the generalised suspension forces, where
+the four wheels' templates are nearly orthogonal (:meth:`BodyGeometry.to_wheel_space`),
+with the front and rear axles' cross-correlations removed (:func:`axle_decoupled`),
+which hold the rear wheels' delayed copy of the front road. The reasoning in full:
+``docs/identification.md``, "Pre-processing".
 """
 
 from __future__ import annotations
@@ -440,42 +388,16 @@ BODY = Band(
     space="symmetric",
 )
 """Bounce and pitch of a passenger car, 0.5-3 Hz, from the left-right sums of each
-axle (:data:`SYMMETRIC`; the roll comes from :data:`ROLL`, the same signal seen
-through the differences).
+axle (:data:`SYMMETRIC`; the roll comes from :data:`ROLL`).
 
-Decimated to 10 Hz (FIR pass band to 3.5 Hz, stop band from 5 Hz, so the
-wheel hop near 11 Hz cannot alias into the band). Block rows 0.8 s (8 rows):
-the lags reach 1.6 s, about 1.7 periods of bounce, by which time the
-correlations of the zeta 0.2-0.3 body modes have sunk to the estimation noise
-of a 120 s record (about 3 % of ``R_0`` per lag); longer block rows only add
-noise (2 s broke every open tool tried; 1.0 s and 0.6 s were worse here too).
-
-Why the sums: in the corner channels the bounce (1.09 Hz) and pitch (1.31 Hz)
-overlap the roll (1.63 Hz), and their shapes took up some of it (even on 1,200 s
-drives the corner-space bounce shape was left-right lopsided by 10-20 %). The
-sums hold no roll for a car symmetric left to right, whatever the road, so the
-two modes are identified from the two signals that carry them. On 100 drives of
-120 s (``benchmarks/ssi_accuracy.py``) this took the median bounce frequency
-error from 2.8 to 2.6 %, the pitch's from 4.9 to 3.8 %, the pitch damping error
-from 15 to 13 % and the MAC of bounce and pitch from 0.940 / 0.954 to
-0.946 / 0.969; at 60 s the pitch's errors fell from 5.5 to 4.1 % and 33 to 25 %.
-The price: the identified bounce and pitch shapes are left-right symmetric by
-construction, so a deflated tyre's shape asymmetry in these modes (the
-front-left share of the bounce shape rises 1.4 % per 10 % deflation, against a
-scatter of about 0.09 in SSI's estimate of it) is not seen; the wheel band
-carries it.
-
-No lags are skipped: skipping the first (0.1 s) lowered the bounce frequency
-error further but raised the pitch's, and in the corner channels the ``G`` it
-then needs from a least-squares fit made the bounce energy share, the paper's
-fault signal, noisier (it rose with a 40 % front-left deflation in 80 % of 30
-paired drives instead of 97 %).
-Orders 2-14: two modes need 4 states, the rest models the wheelbase delay and
-the wheel-hop skirt; the Toeplitz matrix (16 x 16) allows up to 14. The
-selection window ends at 3 Hz, below the FIR edge. Poles are grouped by their
-heave or pitch pattern; a mode needs poles from 2 of the 7 orders
-(``min_support=0.2``): at 0.3 (3 orders) the bounce of 30 s drives merged into
-the pitch more often and was found in 88 % of them instead of 96 %.
+Decimated to 10 Hz (FIR pass band to 3.5 Hz, stop band from 5 Hz, so the wheel hop
+near 11 Hz cannot alias into the band). Block rows 0.8 s: the lags reach 1.6 s,
+about 1.7 bounce periods, by which time the correlations of the zeta 0.2-0.3 body
+modes have sunk to the estimation noise of a 120 s record. The sums hold no roll
+for a car symmetric left to right, so the two modes are identified from the two
+signals that carry them. Orders 2-14: two modes need 4 states, the rest models the
+wheelbase delay and the wheel-hop skirt. A mode needs poles from 2 of the 7 orders
+(``min_support=0.2``). How each setting was measured: ``docs/ssi-accuracy.md``.
 """
 
 WHEEL = Band(
@@ -496,53 +418,17 @@ WHEEL = Band(
 )
 """Wheel-hop modes of a passenger car, 6-20 Hz.
 
-Kept at 200 Hz (a 200 Hz record is not resampled), high-passed at 4 Hz
-(Butterworth, order 4: the body modes lose about 45 dB, the filter's poles sit
-at 4 Hz, outside the 6-20 Hz window). Block rows 0.12 s (24 rows): the
-wheel-hop correlations (zeta about 0.25 at 11 Hz) are gone after about 0.15 s,
-and the lags stay below the 0.25 s wheelbase delay at 40 km/h. Orders 8-60 in
-steps of 4: two near-degenerate pairs need 8 states; the delayed rear input
-needs many more (with exact correlations the pairs converge from about order 30).
-
-Identified in wheel space (``space="wheel"``, :meth:`BodyGeometry.to_wheel_space`)
-and grouped by wheel (``grouping="wheel"``): see the module docstring.
-
-The axles are decoupled (``decouple_axles=True``, :func:`axle_decoupled`): the
-cross-correlations of the front and rear axle forces, which hold the rear
-wheels' delayed copy of the front road, are set to zero before SSI-cov. Without
-it the healthy front and rear hops (10.7 and 11.4 Hz, within each other's
-half-power bandwidth) mixed in the identified shapes, and in a third of the
-drives a rear label sat on poles at the front's frequency. On 100 drives of
-120 s (``benchmarks/ssi_accuracy.py``) wheel_fl ... rr went from found in 94 /
-90 / 100 / 100 % with median frequency errors of 1.1 / 1.4 / 2.8 / 2.1 % to 97 /
-96 / 100 / 100 % within 1.1 / 1.0 / 1.0 / 0.9 % (99 / 100 / 97 / 100 % within
-1.1 / 1.0 / 1.1 / 1.1 % on the held-out seeds 100-199); at 90 km/h, where the
-delay (0.11 s) lies inside the wheel hop's correlation time, from 25 / 25 /
-100 / 100 % within 8 / 10 / 11 / 11 % to 96-100 % within 1.0-1.3 %. A deflated
-wheel is found and lowered more often (``benchmarks/wheel_detection.py --seeds
-60 --speeds 40``, 60 s: found in 98 / 94 % of the drives at 20 / 40 %
-deflation, lowered below 0.95 x healthy in 53 / 76 %, against 91 / 90 % and 28 /
-67 %). The identified shapes of a healthy car's wheel modes match the model's
-wheel-localised ones less well (MAC 0.72 / 0.77 / 0.54 / 0.54 against 0.88 /
-0.84 / 0.67 / 0.60): the two hops of a healthy axle coincide, so any
-combination of them is a mode, and the model's basis is one choice of many.
-
-A wheel's
-mode needs poles from 20 % of the orders (``min_support=0.2``): a deflated
-wheel's mode, split from its partner, is supported by fewer orders than the
-healthy pairs (on 60 s, 40 km/h drives with a 40 % deflation and 1 % noise,
-0.3 found the deflated wheel in 80 % of the drives, 0.2 in 90 %;
-``benchmarks/wheel_detection.py --seeds 60 --speeds 40 --noise 0.01 --deflations 40``).
-Poles damped less than ``zeta_min = 0.1`` are not physical here: the car's wheel
-hops are damped 0.24-0.28 (more when a tyre deflates), while a narrow feature
-of a road's input makes a lightly damped pole that output-only SSI cannot tell
-from a mode (before the axle decoupling, zeta 0.04 at 19.3 Hz, stable over 10
-orders, in two of the 20 healthy drives of the default study, where it was
-labelled ``wheel_fl``; ``tests/test_ssi.py`` adds such a feature to a drive).
-With the decoupling the floor costs 1-2 % of the front wheels' detections (found
-in 97 / 96 % of 100 drives of 120 s instead of 99 / 97 %) and brings the rear
-ones closer (at 120 s the rear right 0.90 % off instead of 1.02 %, at 60 s the
-rear pair 1.25 / 1.35 % instead of 1.38 / 1.39 %).
+Kept at 200 Hz, high-passed at 4 Hz (Butterworth, order 4: the body modes lose
+about 45 dB, the filter's poles sit at 4 Hz, outside the window). Block rows 0.12 s:
+the wheel-hop correlations (zeta about 0.25 at 11 Hz) are gone after about 0.15 s,
+and the lags stay below the 0.25 s wheelbase delay at 40 km/h. Orders 8-60 in steps
+of 4: two near-degenerate pairs need 8 states, the delayed rear input many more.
+Identified in wheel space and grouped by wheel (module docstring), with the axles
+decoupled (:func:`axle_decoupled`) so that the rear wheels' delayed copy of the
+front road does not mix the front and rear hops. A wheel's mode needs poles from
+20 % of the orders; poles damped less than ``zeta_min = 0.1`` are no wheel hop (the
+car's are damped 0.24-0.28) but narrow features of the road. How each setting was
+measured: ``docs/ssi-accuracy.md``.
 """
 
 ROLL = replace(
@@ -555,43 +441,14 @@ ROLL = replace(
     patterns=("roll",),
 )
 """The roll mode, from the body band's signal seen through its left-right
-differences (:data:`ANTISYMMETRIC`), orders 2-14 like :data:`BODY`.
+differences (:data:`ANTISYMMETRIC`), orders 2-14 like :data:`BODY`; its band name is
+``body``, as its mode is a body mode.
 
-In the corner channels the roll (1.6 Hz, zeta 0.31 on the paper's car) lies in
-the skirts of the stronger bounce and pitch; at 40 km/h the left and right
-tracks are still largely coherent there, so the roll is weakly excited, and
-corner-space SSI found it in 70-75 % of 120 s drives (MAC 0.85). The
-differences hold no heave or pitch: on 40 drives of 120 s the roll was found in
-all of them, with the same frequency error (8.0 % median against 8.7 %) and a
-smaller damping error (27 % against 38 %). Its band name is ``body``: its
-mode is a body mode.
-
-The first two lags (0.2 s) are skipped: the left-right difference of the road
-heights is itself a coloured input. With the simulator's coherence
-``1 / (1 + (n B / 0.25)^2)`` (``n`` cycles/m, ``B`` the track) it is a
-first-order process with its corner at ``0.25 v / B``, 2.0 Hz at 40 km/h, next
-to the roll (correlation time 0.08 s), so the first lags hold the input's own
-decay on top of the roll's, and the roll came out too lightly damped.
-Skipping them took the median damping error of 120 s drives from 28 to 17 %
-(seeds 0-99; 32 to 19 % on seeds 100-199, 27 to 14 % without sensor noise) and
-the frequency error from 6.1 to 3.6 %; at 0.3 s the roll is lost in 4 % of the
-drives. It is a trade tuned for road inputs: with four independent white
-inputs the offset leaves 600 s drives' roll damping 17 % low instead of 2 %, a
-finite-record bias (+0.2 % at 2,400 s).
-
-Unweighted, although CVA weighting (``weighting="cva"``, :mod:`features.ssi`)
-scatters less on one mode with the bounce's pole alone under white noise
-(``benchmarks/ssi_efficiency.py``: 1.9 % median frequency error at 120 s against
-2.7 %, 1.1 % for an efficient estimator): on the road it helps the roll only
-near 40 km/h. Median roll frequency / damping errors of 100 drives of 120 s
-(the full pipeline), unweighted 0.8 s block rows against CVA with 1.0 s (10
-rows, orders 2-18), the best weighted setting at 40 km/h: 20 km/h 8.3 / 37 %
-against 8.5 / 32 %; 40 km/h 3.6 / 17 % against 2.7 / 15 % (seeds 100-199: 5.1 /
-19 % against 3.1 / 13 %); 60 km/h 2.5 / 10 % against 2.9 / 7 %; 90 km/h 2.4 /
-11 % against 5.0 / 9 %; 120 km/h 2.7 / 10 % against 4.0 / 9 %. With CVA and
-the same 0.8 s block rows: 3.3 % at 40 km/h, 4.7 % at 90 km/h. A fleet drives
-at every speed, so the band stays unweighted. CVA on :data:`BODY` lost too
-(40 km/h: bounce 2.8 %, pitch 4.7 % against 2.6 and 3.8 %)."""
+The differences hold no heave or pitch. The first two lags (0.2 s) are skipped: the
+left-right difference of the road heights is itself a coloured input (a first-order
+process with its corner near the roll at 40 km/h), whose own decay fills the first
+lags. Unweighted (CVA helps the roll only near 40 km/h). How each setting was
+measured, and what the lag offset costs under other inputs: ``docs/ssi-accuracy.md``."""
 
 DEFAULT_BANDS: tuple[Band, ...] = (BODY, ROLL, WHEEL)
 

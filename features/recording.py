@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import resample_poly
 
+from common.io import atomic_path, existing_file
 from features.errors import IdentificationError, RecordingError
-from features.io import atomic_path, existing_file
-from features.preprocess import rational_ratio, undo_ac_coupling
+from features.preprocess import rate_fits_bands, rational_ratio, undo_ac_coupling
 
 CHANNELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 MIN_DURATION_S = 28.0
@@ -412,6 +412,51 @@ def resample(recording: Recording, fs_hz: float) -> np.ndarray:
             "to a rate nearer it first"
         )
     return resample_poly(recording.acc, ratio.numerator, ratio.denominator, axis=0)
+
+
+BANDS_FS_HZ = 200.0
+"""Rate (Hz) a record is resampled to when the bands cannot use its own (333.3 Hz)."""
+
+
+def analysis_samples(
+    recording: Recording, fs_hz: float | None = None, rate_owner: str = ""
+) -> tuple[np.ndarray, float, str | None]:
+    """The record's samples at the rate its analysis runs at: the one place that decides.
+
+    Parameters
+    ----------
+    recording : Recording
+        The record.
+    fs_hz : float, optional
+        The rate wanted (Hz), for instance the rate a model was trained at. None: the
+        record's own rate if every band can use it (:func:`~features.preprocess.rate_fits_bands`),
+        else :data:`BANDS_FS_HZ`.
+    rate_owner : str
+        Whose rate ``fs_hz`` is, for the warning ("the model's"); empty for none.
+
+    Returns
+    -------
+    acc : ndarray, shape (m, 4)
+        Accelerations (m/s^2) at ``rate``.
+    rate : float
+        Their sample rate (Hz).
+    warning : str or None
+        ``"resampled from X Hz to Y Hz"`` if the record was resampled.
+
+    Examples
+    --------
+    >>> rec = Recording(acc=np.zeros((3333, 4)), fs_hz=333.3)
+    >>> acc, rate, warning = analysis_samples(rec)
+    >>> acc.shape, rate, warning
+    ((2000, 4), 200.0, 'resampled from 333.3 Hz to 200 Hz')
+    """
+    if fs_hz is None:
+        fs_hz = recording.fs_hz if rate_fits_bands(recording.fs_hz) else BANDS_FS_HZ
+    if abs(recording.fs_hz - fs_hz) <= 1e-9 * fs_hz:
+        return recording.acc, recording.fs_hz, None
+    owner = f"{rate_owner} " if rate_owner else ""
+    warning = f"resampled from {recording.fs_hz:g} Hz to {owner}{fs_hz:g} Hz"
+    return resample(recording, fs_hz), float(fs_hz), warning
 
 
 def write_recording(recording: Recording, path: str | os.PathLike[str]) -> None:

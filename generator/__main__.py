@@ -6,7 +6,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from features.cli_support import (
+from common.cli import (
     SENSOR_HIGHPASS_HELP,
     ArgumentParser,
     UsageError,
@@ -16,17 +16,17 @@ from features.cli_support import (
     run_main,
     whole_number,
 )
-from features.errors import FeaturesError
+from common.errors import ProjectError
 from features.recording import Recording, write_recording
 from generator import presets
 from generator.dataset import STORES, DatasetConfig, generate, save
 from generator.modal import modal_analysis
-from generator.params import ParameterError, VehicleParams
+from generator.params import VehicleParams
 from generator.scenario import ScenarioRanges
 from generator.simulate import simulate_drive
 
 PROG = "python -m generator"
-ERRORS = (ParameterError, FeaturesError, OSError)  # user-input errors: one line each
+ERRORS = (ProjectError, OSError)  # user-input errors: one line each
 
 
 def _parser() -> ArgumentParser:
@@ -141,7 +141,7 @@ def _simulate(args) -> int:
 def _dataset(args) -> int:
     from tqdm import tqdm
 
-    from features.workers import keep_freed_memory
+    from common.workers import keep_freed_memory
 
     keep_freed_memory()  # this process does the work with --workers 1
 

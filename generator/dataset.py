@@ -46,9 +46,10 @@ from typing import Any
 
 import numpy as np
 
-from features.io import atomic_path, existing_file
+from common.io import atomic_path, existing_file
+from common.workers import prepare_worker
 from features.vector import SCHEMA, FeatureSchema, extract_features
-from features.workers import prepare_worker
+from generator.env import TyreFaultEnv, check_feature_window
 from generator.params import ParameterError
 from generator.scenario import FAULT_CLASSES, ScenarioRanges
 from generator.simulate import MAX_DRIVE_SAMPLES, SensorSpec
@@ -141,39 +142,6 @@ class DatasetConfig:
         return dataclasses.asdict(self)
 
 
-def shortest_record_s() -> float:
-    """Shortest window the feature extraction accepts with the default bands (s)."""
-    from features.identify import min_duration_s
-    from features.preprocess import DEFAULT_BANDS
-
-    return max(min_duration_s(band, 4) for band in DEFAULT_BANDS)
-
-
-def check_feature_window(duration_s: float, fs_hz: float) -> None:
-    """Raise ParameterError unless SSI features can be made of such windows."""
-    from features.recording import MIN_FS_HZ
-
-    shortest = shortest_record_s()
-    if duration_s < shortest:
-        raise ParameterError(
-            f"duration_s = {duration_s:g} s is too short for SSI features "
-            f"(at least {shortest:.1f} s)"
-        )
-    if not fs_hz > MIN_FS_HZ:
-        raise ParameterError(
-            f"fs_hz = {fs_hz:g} Hz is too low for SSI features (the wheel band needs more "
-            f"than {MIN_FS_HZ:g} Hz)"
-        )
-    from features.errors import IdentificationError
-    from features.preprocess import DEFAULT_BANDS, resampling_ratio
-
-    for band in DEFAULT_BANDS:
-        try:
-            resampling_ratio(fs_hz, band.fs_hz)
-        except IdentificationError as exc:
-            raise ParameterError(f"fs_hz = {fs_hz:g} Hz: {exc}") from None
-
-
 def episode_seeds(seed: int, start: int, stop: int) -> np.ndarray:
     """Reset seeds of episodes ``start .. stop - 1`` of a dataset with master ``seed``.
 
@@ -186,8 +154,6 @@ def episode_seeds(seed: int, start: int, stop: int) -> np.ndarray:
 
 def run_shard(config: DatasetConfig, start: int, stop: int) -> dict[str, np.ndarray]:
     """Simulate (and analyse) episodes ``start .. stop - 1``; arrays keyed as in the file."""
-    from generator.env import TyreFaultEnv
-
     env = TyreFaultEnv(
         preset=config.preset,
         ranges=config.ranges,

@@ -8,9 +8,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from features.errors import IdentificationError
+from features.identify import min_duration_s
+from features.preprocess import DEFAULT_BANDS, resampling_ratio
+from features.recording import MIN_FS_HZ
 from features.vector import SCHEMA, extract_features
 from generator import presets
-from generator.dataset import check_feature_window
 from generator.params import CORNERS, ParameterError, VehicleParams
 from generator.scenario import FAULT_CLASSES, Scenario, ScenarioRanges, draw_scenario
 from generator.simulate import SensorSpec, simulate_drives
@@ -25,6 +28,31 @@ def features_observation(features: np.ndarray) -> np.ndarray:
     """A feature vector as an observation: modes not found (NaN) set to 0, float32."""
     clean = np.nan_to_num(features, nan=0.0, posinf=FEATURE_BOUND, neginf=-FEATURE_BOUND)
     return np.clip(clean, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
+
+
+def shortest_record_s() -> float:
+    """Shortest window the feature extraction accepts with the default bands (s)."""
+    return max(min_duration_s(band, 4) for band in DEFAULT_BANDS)
+
+
+def check_feature_window(duration_s: float, fs_hz: float) -> None:
+    """Raise ParameterError unless SSI features can be made of such windows."""
+    shortest = shortest_record_s()
+    if duration_s < shortest:
+        raise ParameterError(
+            f"duration_s = {duration_s:g} s is too short for SSI features "
+            f"(at least {shortest:.1f} s)"
+        )
+    if not fs_hz > MIN_FS_HZ:
+        raise ParameterError(
+            f"fs_hz = {fs_hz:g} Hz is too low for SSI features (the wheel band needs more "
+            f"than {MIN_FS_HZ:g} Hz)"
+        )
+    for band in DEFAULT_BANDS:
+        try:
+            resampling_ratio(fs_hz, band.fs_hz)
+        except IdentificationError as exc:
+            raise ParameterError(f"fs_hz = {fs_hz:g} Hz: {exc}") from None
 
 
 class TyreFaultEnv(gym.Env):
@@ -93,6 +121,12 @@ class TyreFaultEnv(gym.Env):
     what is pinned (:func:`generator.scenario.draw_scenario`): a ``deflation_pct``
     above 0 alone makes the car faulty at the drawn wheel, and pinned
     ``tyre_deflation_pct`` decide ``wheel`` and ``deflation_pct``.
+
+    ## Version History
+    * v0: Initial version (``TyreFault-v0``). The feature observation is
+      :data:`features.vector.SCHEMA`, whose ``version`` names its layout; the
+      sensors' optional AC coupling (``sensor_highpass_hz``, off by default) leaves
+      every other draw as it was.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -241,6 +275,9 @@ class TyreFaultOnlineEnv(TyreFaultEnv):
     ``reset(options=...)`` pins scenario fields as there, and ``leak_start_s`` and
     ``leak_rate_pct_per_min``; the deflation follows from the leak, so pinning
     ``deflation_pct`` or ``tyre_deflation_pct`` is refused.
+
+    ## Version History
+    * v0: Initial version (``TyreFaultOnline-v0``), built on :class:`TyreFaultEnv`'s v0.
     """
 
     def __init__(

@@ -11,12 +11,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from common.errors import ProjectError
+
 CORNERS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 
 Quad = tuple[float, float, float, float]
 
 
-class ParameterError(ValueError):
+class ParameterError(ProjectError, ValueError):
     """A vehicle, tyre, road or sensor parameter is outside its physical range."""
 
 

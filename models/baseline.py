@@ -26,7 +26,7 @@ from sklearn.base import BaseEstimator
 from sklearn.metrics import f1_score
 from sklearn.utils.validation import check_is_fitted
 
-from features.io import atomic_write_bytes
+from common.io import atomic_write_bytes
 from features.vector import SCHEMA, FeatureSchema
 from generator.params import CORNERS
 from generator.scenario import FAULT_CLASSES

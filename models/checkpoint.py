@@ -30,11 +30,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from features.io import atomic_write_bytes, existing_file
+from common.io import atomic_write_bytes, existing_file
 from features.vector import SCHEMA, FeatureSchema
 from generator import __version__
 from generator.params import ParameterError
-from generator.scenario import FAULT_CLASSES, ScenarioRanges, ranges_from_dict
+from generator.scenario import FAULT_CLASSES
 from models.classifier import Standardiser, TyreFaultClassifier, TyreNet
 
 FORMAT = "tyre-ssi-checkpoint/1"
@@ -42,16 +42,6 @@ ALARM_SCORE = "log_odds"
 """The scale of a checkpoint's ``alarm_threshold``: :meth:`TyreFaultClassifier.fault_score`."""
 REQUIRED_KEYS = ("state_dict", "standardiser", "feature_schema", "classes", "hyperparameters")
 """What :func:`load_checkpoint` needs besides the format tag."""
-
-
-def training_setup(config: dict[str, Any]) -> tuple[str, ScenarioRanges | None, float, float]:
-    """The base vehicle, randomisation (None if not recorded), window (s) and sample
-    rate (Hz) of a model's training data, from its checkpoint's ``config_``."""
-    trained = config.get("train_meta", {})
-    ranges = ranges_from_dict(trained["ranges"]) if trained.get("ranges") else None
-    duration_s = float(config.get("duration_s", 60.0))
-    fs_hz = float(config.get("fs", 200.0))
-    return trained.get("preset", "paper"), ranges, duration_s, fs_hz
 
 
 class CheckpointError(ParameterError):

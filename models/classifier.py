@@ -2,28 +2,14 @@
 
 Architecture and choices
 ------------------------
-- Inputs: the 98 values of :data:`features.vector.SCHEMA`, standardised with the
+- Inputs: the values of :data:`features.vector.SCHEMA`, standardised with the
   training split's mean and standard deviation (stored with the model). Values
   of modes that were not found (NaN) become 0 after standardisation, i.e. the
   training mean; their ``found`` masks stay inputs.
 - Body: an MLP, ``depth`` hidden layers of ``width`` units (default 3 x 128) with
-  GELU and dropout 0.3. The inputs are few, tabular and noisy, so the net must
-  be small and regularised: on the first feature schema (``ssi-modes/1``, no axle
-  forces) 2 x 128 with dropout 0.1 and weight decay 1e-4 over-fitted within 60
-  epochs, 3 x 64 with dropout 0.2, weight decay 1e-3 and learning rate 5e-4 did
-  best. On ``ssi-modes/2`` widths of 128 and 2 x 256, dropout 0.1, a learning rate
-  of 1e-3 and a heavier deflation loss all scored within 0.01 in macro-F1 of the
-  default, the spread of the alarm threshold from 200 healthy validation drives.
-  Once the training fleet really was a pool of different cars (``ssi-modes/4``;
-  before, every car id drove the base car), 3 x 64 with dropout 0.2 reached a
-  validation macro-F1 of 0.951, 3 x 128 0.962 and 3 x 128 with dropout 0.1
-  0.965 (2 x 256: 0.955, learning rate 1e-3: 0.955, weight decay 1e-4: 0.951),
-  chosen on the validation split alone. Once drives were simulated exactly
-  (the continuous transfer function instead of a first-order hold), the mean
-  validation macro-F1 over three training seeds was 0.950 with dropout 0.1,
-  0.959 / 0.960 / 0.961 with 0.2 / 0.3 / 0.4 (0.956 for 4 x 128, 0.956 for
-  3 x 256 with 0.3, 0.950 with weight decay 1e-2); seeds alone move a single
-  run by +-0.005, so dropout became 0.3.
+  GELU and dropout 0.3: the inputs are few, tabular and noisy, so the net is small
+  and regularised. The settings were chosen on the validation split alone
+  (``docs/models.md`` has the search).
 - Heads: 5 class logits (none, fl, fr, rl, rr) and 4 deflation outputs, one per
   wheel (%). The deflation reported is that of the predicted wheel (0 for
   "none"); only the true wheel's output is trained, on faulty drives.
@@ -32,22 +18,13 @@ Architecture and choices
   ``deflation_weight`` x Huber loss of the deflation in units of 10 %.
 - Decision: a fault is declared when the fault score, the log-odds ``log((1 - p(none))
   / p(none))`` computed from the logits (:meth:`fault_score`; ``1 - p(none)`` itself
-  rounds to 1 in single precision once ``p(none)`` falls below 6e-8, and a threshold
-  there would silence every alarm), exceeds a threshold set on healthy drives the
-  network was not trained on so that ``false_alarm_budget`` (1 %) of them raise an
-  alarm: :meth:`fit` sets it on the validation split's, :meth:`calibrate` on any
-  others (``train.py`` adds 3,000 healthy calibration drives to the validation
-  split's, about 200). The target is at most 2 % false alarms (the issue's, and the
-  industry's position: false alarms erode trust in a warning lamp); the budget is half
-  of it because the rate a quantile gives on other drives scatters: from about 200
-  healthy drives by +-1 point at 2 % (a 2 % budget met the target on one training run,
-  1.1 % on the test split, and missed it on the next, 2.2 %, 4 of 181 healthy drives;
-  a 1 % budget on the validation split alone gave one network 2.8 % on the test
-  split), and from 1,205 still visibly (a threshold that let 1.1 % of its 1,000
-  calibration drives alarm let 2.0 % of 2,000 fresh ones,
-  ``benchmarks/false_alarms.py``; from 3,205 drives the same network had 1.4 %).
-  ``false_alarm_budget=None`` restores the most-probable-class rule (more detections,
-  about 5 % false alarms).
+  rounds to 1 in single precision once ``p(none)`` falls below 6e-8), exceeds a
+  threshold set on healthy drives the network was not trained on so that
+  ``false_alarm_budget`` (1 %) of them raise an alarm: :meth:`fit` sets it on the
+  validation split's, :meth:`calibrate` on any others. The budget is half the 2 %
+  target because the rate a quantile gives on other drives scatters
+  (``docs/models.md``). ``false_alarm_budget=None`` restores the most-probable-class
+  rule (more detections, about 5 % false alarms).
 - Training: AdamW, mini-batches, early stopping on the validation loss with
   ``patience`` epochs and the best weights restored. All randomness (weight
   initialisation, shuffling, dropout, the internal validation split) comes from

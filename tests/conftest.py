@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from features.cli_support import run_main
+from common.cli import run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # train.py and evaluate.py, importable as modules

@@ -18,7 +18,7 @@ from generator import presets, simulate_drive
 from generator.dataset import DatasetConfig, generate
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
-from models.recordings import gain_warnings, majority, missing_modes, windows
+from models.diagnosis import gain_warnings, majority, missing_modes, windows
 
 
 @pytest.fixture(scope="module")

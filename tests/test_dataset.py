@@ -214,13 +214,13 @@ def test_cli_writes_a_dataset_and_refuses_bad_arguments(cli, tmp_path):
 
 
 def test_cli_car_ids_make_train_py_split(cli, tmp_path):
-    import train
+    from models.config import default_ranges
 
     out = tmp_path / "fleet.npz"
     args = ["-m", "generator", "dataset", "--episodes", "3", "--seed", "1000", "--duration-s", "40"]
     result = cli(*args, "--car-ids", "0", "50", "--out", str(out))
     assert result.returncode == 0, result.stderr
-    config = DatasetConfig(episodes=3, seed=1000, duration_s=40.0, ranges=train.default_ranges())
+    config = DatasetConfig(episodes=3, seed=1000, duration_s=40.0, ranges=default_ranges())
     made = load(out)
     expected = generate(config, workers=1)
     expected.pop("meta")
@@ -261,7 +261,7 @@ def test_an_unreachable_dask_scheduler_is_one_line(tmp_path):
 def test_workers_keep_freed_memory_on_glibc():
     # A fresh interpreter, so that the setting does not leak into the test process.
     # glibc takes both mallopt settings; elsewhere nothing changes and it says so.
-    code = "from features.workers import keep_freed_memory; print(keep_freed_memory())"
+    code = "from common.workers import keep_freed_memory; print(keep_freed_memory())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
     assert out.stdout.strip() == str(glibc)

@@ -9,8 +9,8 @@ from features.analysis import analyse
 from features.energy import energy_shares, mode_variance, own_fractions
 from features.recording import read_recording
 from features.ssi import SsiResult, _model
-from features.study import model_modes
 from generator import RoadSpec, presets, simulate_drive
+from study import model_modes
 
 
 def test_mode_variances_add_up_to_the_models_lag_zero_correlation():
@@ -58,7 +58,7 @@ def test_front_left_deflation_raises_the_bounce_energy_share():
 
 def test_bounce_energy_share_matches_the_exact_model():
     # The model's bounce share on this road comes from its modal split of the
-    # transfer function and the road cross-spectrum (features.study.model_modes):
+    # transfer function and the road cross-spectrum (study.model_modes):
     # 9.3 %. SSI's single-drive scatter is about 1.7 points, so the mean of 16
     # drives of 120 s has a standard error of about 0.45 points, on top of a bias
     # of +0.5 to +0.9 points (seeds 200-239 and 100-123: the bounce, identified

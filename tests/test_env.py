@@ -10,8 +10,8 @@ from gymnasium.utils.env_checker import check_env
 
 import generator  # noqa: F401  (registers the environments)
 from features.vector import SCHEMA
-from generator.dataset import DatasetConfig, shortest_record_s
-from generator.env import TyreFaultEnv, TyreFaultOnlineEnv
+from generator.dataset import DatasetConfig
+from generator.env import TyreFaultEnv, TyreFaultOnlineEnv, shortest_record_s
 from generator.params import ParameterError
 from generator.scenario import ScenarioRanges, car_factors, draw_scenario
 

@@ -22,7 +22,6 @@ from models.checkpoint import (
     load_checkpoint,
     read_checkpoint,
     save_checkpoint,
-    training_setup,
 )
 from models.classifier import (
     Standardiser,
@@ -30,6 +29,7 @@ from models.classifier import (
     _fault_log_odds,
     declared_deflation,
 )
+from models.config import TrainedSetup
 from models.metrics import alarm_threshold, confirmed_warnings, operating_points, scores
 
 
@@ -417,7 +417,7 @@ def test_macro_f1_counts_a_class_absent_from_the_split_as_zero_without_warning()
 
 
 def test_shuffle_groups_cover_every_feature_once():
-    from evaluate import FEATURE_GROUPS
+    from models.scorecard import FEATURE_GROUPS
 
     groups = [
         [g for g, prefixes in FEATURE_GROUPS.items() if name.startswith(prefixes)]
@@ -820,5 +820,10 @@ def test_a_false_alarm_budget_outside_0_1_is_refused_before_training(budget):
 def test_training_setup_reads_a_checkpoints_training_data_and_its_gaps():
     ranges = json.loads(json.dumps(dataclasses.asdict(easy_ranges())))  # as a checkpoint holds it
     config = {"duration_s": 40.0, "fs": 100.0, "train_meta": {"preset": "paper", "ranges": ranges}}
-    assert training_setup(config) == ("paper", easy_ranges(), 40.0, 100.0)
-    assert training_setup({}) == ("paper", None, 60.0, 200.0)  # an old checkpoint
+
+    def setup(config):
+        s = TrainedSetup.from_config(config)
+        return s.preset, s.ranges, s.duration_s, s.fs_hz
+
+    assert setup(config) == ("paper", easy_ranges(), 40.0, 100.0)
+    assert setup({}) == ("paper", None, 60.0, 200.0)  # an old checkpoint

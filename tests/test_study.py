@@ -1,4 +1,4 @@
-"""Tests of the paper-reproduction study (``python -m features study``, :mod:`features.study`)."""
+"""Tests of the paper-reproduction study (``python -m features study``, :mod:`study`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from features.labels import LABELS
-from features.study import (
+from generator import RoadSpec, presets, simulate_drives
+from study import (
     ModelMode,
     StudyConfig,
     StudyError,
@@ -18,7 +19,6 @@ from features.study import (
     run_study,
     sensitivity,
 )
-from generator import RoadSpec, presets, simulate_drives
 from tests.conftest import assert_one_line_error, run_cli, run_in_process
 
 FIGURES = (

@@ -1,8 +1,8 @@
 """The study's computation: configuration, the model's exact modes, the drives, statistics.
 
 :func:`compute` runs a :class:`StudyConfig` and returns a :class:`StudyResult`
-whose ``summary`` is what ``study.json`` holds; :mod:`features.study.report` and
-:mod:`features.study.figures` turn it into files.
+whose ``summary`` is what ``study.json`` holds; :mod:`study.report` and
+:mod:`study.figures` turn it into files.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from common.workers import prepare_worker
 from features.analysis import Analysis, analyse
 from features.energy import mode_variance
 from features.errors import FeaturesError
@@ -26,7 +27,6 @@ from features.labels import LABELS, BodyGeometry
 from features.preprocess import DEFAULT_BANDS
 from features.recording import CHANNELS
 from features.ssi import METHODS
-from features.workers import prepare_worker
 from generator import RoadSpec, modes_by_label, presets, simulate_drive, state_space
 from generator.params import CORNERS, ParameterError, VehicleParams
 
@@ -771,7 +771,7 @@ def compute(
     """The model's modes, every drive's analysis, their statistics and the stabilization cases.
 
     ``pool`` runs the drives and the cases (:func:`worker_pool`); ``progress`` is
-    called with 1 after every drive. Nothing is written (:func:`features.study.run_study`).
+    called with 1 after every drive. Nothing is written (:func:`study.run_study`).
     """
     models = {
         d: model_modes(

@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import contextlib
+import dataclasses
+import inspect
+import itertools
 import math
 import os
 import sys
+import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from common.errors import ProjectError
 
-class UsageError(Exception):
+
+class UsageError(ProjectError):
     """A command-line argument is invalid; the message names it."""
 
 
@@ -154,3 +161,41 @@ def output_folder(path: str, option: str, files: tuple[str, ...] = ()) -> Path:
         if (target / name).is_dir():
             raise UsageError(f"{option} {path}: {target / name} is a folder, in the way of a file")
     return target
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of dataclass ``cls``, by field name, read from its
+    source (Python keeps no attribute docstrings at run time), blanks folded."""
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    docs = {}
+    for node, after in itertools.pairwise(body):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def add_dataclass_options(parser: argparse.ArgumentParser, cls: type) -> None:
+    """One ``--field-name`` option per field of dataclass ``cls``, in field order.
+
+    The help is the field's docstring (:func:`field_docs`), the default the field's;
+    ``int`` fields take :func:`whole_number` (from ``metadata["minimum"]``, default 0),
+    ``float`` fields numbers, ``str`` fields text, with ``metadata["choices"]`` if given.
+    """
+    docs = field_docs(cls)
+    defaults = cls()
+    for f in dataclasses.fields(cls):
+        kind = f.type if isinstance(f.type, str) else f.type.__name__
+        options: dict = {"default": getattr(defaults, f.name), "help": docs.get(f.name)}
+        if kind == "int":
+            options["type"] = whole_number(f.metadata.get("minimum", 0))
+        elif kind == "float":
+            options["type"] = float
+        if "choices" in f.metadata:
+            options["choices"] = f.metadata["choices"]
+        parser.add_argument("--" + f.name.replace("_", "-"), **options)

@@ -39,9 +39,9 @@ roads at every deflation), whatever the number of workers. Drives, the
 stabilization cases and the figures run in a process pool with one BLAS thread
 per worker.
 
-The package: :mod:`~features.study.compute` (configuration, the model's modes,
-the drives and their statistics), :mod:`~features.study.report` (``study.json``,
-``summary.md``) and :mod:`~features.study.figures`; :func:`run_study` runs all three.
+The package: :mod:`~study.compute` (configuration, the model's modes,
+the drives and their statistics), :mod:`~study.report` (``study.json``,
+``summary.md``) and :mod:`~study.figures`; :func:`run_study` runs all three.
 
 Outputs of :func:`write_report` (``python -m features study --report DIR``):
 
@@ -65,7 +65,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-from features.study.compute import (
+from study.compute import (
     DEFAULT_SENSITIVITY_DURATIONS_S,
     ModelMode,
     StudyConfig,
@@ -78,8 +78,8 @@ from features.study.compute import (
     sensitivity,
     worker_pool,
 )
-from features.study.figures import FIGURES
-from features.study.report import format_summary, write_report
+from study.figures import FIGURES
+from study.report import format_summary, write_report
 
 __all__ = [
     "DEFAULT_SENSITIVITY_DURATIONS_S",

@@ -1,7 +1,9 @@
 """Diagnosing recorded drives: CSV files in, one verdict per file out.
 
-A recording is read and checked (:func:`features.recording.read_recording`),
-resampled to the rate the model was trained at, and cut into windows of the
+:func:`diagnose_files` is the library entry of ``evaluate.py --csv``: plain
+arguments in, one result dict per file out (nothing printed). A recording is read
+and checked (:func:`features.recording.read_recording`), resampled to the rate the
+model was trained at (:func:`features.recording.analysis_samples`), and cut into windows of the
 training length that cover it (:func:`windows`; a record shorter than one window
 but at least :data:`features.recording.MIN_DURATION_S` long is analysed whole).
 Each window is identified by SSI and diagnosed by the predictor's own rule
@@ -15,18 +17,18 @@ body (:mod:`features.gains`), is off by more than :data:`GAIN_WARNING`.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
+import os
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from features.analysis import analyse
 from features.errors import FeaturesError
-from features.recording import CHANNELS, Recording, read_recording, resample
+from features.recording import CHANNELS, Recording, analysis_samples, read_recording
 from features.vector import SCHEMA, feature_vector
 from generator.scenario import FAULT_CLASSES
+from models.config import TrainedSetup
 
 OOD_SIGMA = 6.0
 """A standardised feature beyond this many training standard deviations is out of distribution."""
@@ -120,14 +122,18 @@ def majority(labels: np.ndarray, proba: np.ndarray) -> int:
 
 
 def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]:
-    """Verdict, probabilities, modes, spread and warnings for one recording."""
-    fs = float(model.config_.get("fs", 200.0))
-    window_s = float(model.config_.get("duration_s", 60.0))
-    acc = resample(recording, fs)
+    """Verdict, probabilities, modes, spread and warnings for one recording.
+
+    ``predictor`` gives the verdict (the classifier or the baseline); ``model`` is the
+    classifier, whose checkpoint says the window and rate and whose training
+    distribution the out-of-distribution checks use.
+    """
+    setup = TrainedSetup.from_config(model.config_)
+    acc, fs, resampled = analysis_samples(recording, setup.fs_hz, "the model's")
     warnings = list(recording.warnings)
-    if abs(recording.fs_hz - fs) > 1e-9 * fs:
-        warnings.append(f"resampled from {recording.fs_hz:g} Hz to the model's {fs:g} Hz")
-    parts = windows(acc, fs, window_s)
+    if resampled:
+        warnings.append(resampled)
+    parts = windows(acc, fs, setup.duration_s)
     analyses = [analyse(w, fs) for w in parts]
     x = np.array([feature_vector(a) for a in analyses])
     proba = predictor.predict_proba(x)
@@ -177,27 +183,52 @@ def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]
     }
 
 
-def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
-    """Diagnose every ``args.csv`` file; print lines or JSON; non-zero if any file failed."""
+def diagnose_files(
+    paths: Sequence[str | os.PathLike[str]],
+    predictor: Any,
+    model: Any,
+    *,
+    fs_hz: float | None = None,
+    units: str = "m/s2",
+    scale: Mapping[str, float] | None = None,
+    sensor_highpass_hz: float = 0.0,
+) -> list[dict[str, Any]]:
+    """Diagnose every recording of ``paths``: one result dict per file, in order.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        CSV recordings in the project's format (:mod:`features.recording`).
+    predictor, model
+        As in :func:`diagnose`.
+    fs_hz : float, optional
+        Sample rate (Hz) of files without a time column.
+    units : {"m/s2", "g"}
+        Units of the files' accelerations.
+    scale : mapping, optional
+        Per-channel factors (``{"fl": 0.31, ...}``) the samples are multiplied by.
+    sensor_highpass_hz : float
+        Corner (Hz) of the sensors' AC coupling, divided out of each file; 0: none.
+
+    Returns
+    -------
+    list of dict
+        :func:`diagnose`'s result per file; a file that cannot be read or analysed
+        gets ``"error"`` (one line) and None for its verdict, so one bad file does
+        not stop the others.
+    """
+    trained_corner = TrainedSetup.from_config(model.config_).sensor_highpass_hz
     results = []
-    ranges = model.config_.get("train_meta", {}).get("ranges", {})
-    trained_corner = float(ranges.get("sensor_highpass_hz", 0.0))
-    for path in args.csv:
+    for path in paths:
         try:
             recording = read_recording(
                 path,
-                fs_hz=args.fs,
-                units=args.units,
-                scale=args.scale_factors,
-                sensor_highpass_hz=args.sensor_highpass_hz,
+                fs_hz=fs_hz,
+                units=units,
+                scale=dict(scale or {}),
+                sensor_highpass_hz=sensor_highpass_hz,
             )
-            results.append(diagnose(recording, predictor, model))
-            if trained_corner and args.sensor_highpass_hz:
-                results[-1]["warnings"].append(
-                    f"the model was trained on sensors AC-coupled at {trained_corner:g} Hz, "
-                    "and --sensor-highpass-hz made this record flat: give it only for "
-                    "models trained on flat sensors"
-                )
+            result = diagnose(recording, predictor, model)
         except (FeaturesError, OSError) as exc:
             message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             message = message.removeprefix(f"{path}: ")  # the file is named once, below
@@ -212,26 +243,12 @@ def diagnose_files(args: argparse.Namespace, predictor: Any, model: Any) -> int:
                     "error": message,
                 }
             )
-    if args.json:
-        print(json.dumps(results, indent=2))
-    else:
-        for r in results:
-            if r["error"]:
-                print(f"{r['file']}: error: {r['error']}", file=sys.stderr)
-                continue
-            confidence = r["probabilities"][r["wheel"]]
-            flag = "  [out of distribution]" if r["out_of_distribution"] else ""
-            print(
-                f"{r['file']}: {r['wheel']}, deflation {r['deflation_pct']:.1f} %, "
-                f"confidence {confidence:.2f} over {r['windows']} window(s){flag}"
+            continue
+        if trained_corner and sensor_highpass_hz:
+            result["warnings"].append(
+                f"the model was trained on sensors AC-coupled at {trained_corner:g} Hz, "
+                "and --sensor-highpass-hz made this record flat: give it only for "
+                "models trained on flat sensors"
             )
-            for w in r["warnings"]:
-                print(f"  warning: {w}")
-            if args.modes:
-                for m in r["modes"]:
-                    shape = " ".join(f"{m['shape'][c]:+.2f}" for c in CHANNELS)
-                    print(
-                        f"    {m['label'] or '-':9s} {m['f_hz']:7.3f} Hz  zeta {m['zeta']:.3f}"
-                        f"  energy {m['energy_pct']:6.2f} %  shape {shape}"
-                    )
-    return 1 if any(r["error"] for r in results) else 0
+        results.append(result)
+    return results

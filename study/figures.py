@@ -14,7 +14,9 @@ import numpy as np
 from features.analysis import Analysis
 from features.labels import BODY_LABELS, LABELS, WHEEL_LABELS
 from features.plots import draw_stabilization, plot_mode_shapes, pyplot, save_png
-from features.study.compute import (
+from generator import presets
+from generator.params import CORNERS
+from study.compute import (
     PAPER_SSI_BASELINE,
     InProcess,
     ModelMode,
@@ -27,8 +29,6 @@ from features.study.compute import (
     study_title,
     value_stats,
 )
-from generator import presets
-from generator.params import CORNERS
 
 SSI_COLOR = "tab:blue"
 MODEL_COLOR = "black"

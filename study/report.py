@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from features.io import atomic_write_bytes
+from common.io import atomic_write_bytes
 from features.labels import LABELS
-from features.study.compute import StudyResult, duration_key, nan_if_none, study_title
-from features.study.figures import QUANTITY_AXES, write_figures
+from study.compute import StudyResult, duration_key, nan_if_none, study_title
+from study.figures import QUANTITY_AXES, write_figures
 
 
 def write_report(
