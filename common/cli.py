@@ -12,6 +12,7 @@ import math
 import os
 import sys
 import textwrap
+import typing
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -188,13 +189,13 @@ def add_dataclass_options(parser: argparse.ArgumentParser, cls: type) -> None:
     ``float`` fields numbers, ``str`` fields text, with ``metadata["choices"]`` if given.
     """
     docs = field_docs(cls)
+    types = typing.get_type_hints(cls)
     defaults = cls()
     for f in dataclasses.fields(cls):
-        kind = f.type if isinstance(f.type, str) else f.type.__name__
         options: dict = {"default": getattr(defaults, f.name), "help": docs.get(f.name)}
-        if kind == "int":
+        if types[f.name] is int:
             options["type"] = whole_number(f.metadata.get("minimum", 0))
-        elif kind == "float":
+        elif types[f.name] is float:
             options["type"] = float
         if "choices" in f.metadata:
             options["choices"] = f.metadata["choices"]

@@ -62,7 +62,17 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     target = Path(folder) / "sub" / "out.bin"
+    ...     atomic_write_bytes(target, b"abc")  # makes sub/ as needed
+    ...     target.read_bytes(), sorted(p.name for p in target.parent.iterdir())
+    (b'abc', ['out.bin'])
+    """
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
 

@@ -145,6 +145,13 @@ def analyse(
     Returns
     -------
     Analysis
+
+    Examples
+    --------
+    >>> from generator import presets, simulate_drive
+    >>> drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=0)
+    >>> [m.label for m in analyse(drive.acc, 200.0).modes if m.band == "body"]
+    ['bounce', 'pitch', 'roll']
     """
     ident = identify(
         acc, fs_hz, method=method, bands=bands, geometry=geometry, self_calibrate=self_calibrate

@@ -44,7 +44,8 @@ MIN_DURATION_S = 28.0
 SSI itself runs on shorter ones (the roll band's 8 block rows of two outputs at
 10 Hz need ``k0 + 2 i + 4 (2 i l)`` = 146 samples, 14.6 s;
 :func:`features.identify.min_duration_s`), but the body modes are poor by then:
-on 30 s drives the bounce is found in 96 % within 4.6 % (README, "SSI accuracy")."""
+on 30 s drives the bounce is found in 96 % within 4.6 % (``docs/identification.md``,
+"SSI accuracy")."""
 MIN_FS_HZ = 80.0
 """Sample rates must exceed this (Hz): twice the 40 Hz low-pass of the wheel-hop band,
 whose axle-force statistics reach 35 Hz (:data:`features.axle.SPECTRAL_BANDS_HZ`)."""

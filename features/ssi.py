@@ -351,6 +351,18 @@ def ssi_cov(
     IdentificationError
         For NaN/inf samples, too short records, orders above ``(i - 1) l``, an
         unknown weighting, or CVA weighting of outputs that are all zero.
+
+    Examples
+    --------
+    One mode at 1 Hz with 5 % damping, driven by white noise and sampled at 10 Hz:
+
+    >>> from scipy.signal import lfilter
+    >>> pole = np.exp((-0.05 + 1j * np.sqrt(1 - 0.05**2)) * 2 * np.pi / 10)
+    >>> noise = np.random.default_rng(0).standard_normal(6000)
+    >>> y = lfilter([1], [1, -2 * pole.real, abs(pole) ** 2], noise)
+    >>> model = ssi_cov(y[:, None], 10.0, block_rows=20, orders=[2]).models[0]
+    >>> round(float(model.f_hz[0]), 2), round(float(model.zeta[0]), 2)
+    (1.0, 0.04)
     """
     if weighting not in WEIGHTINGS:
         raise IdentificationError(f"unknown weighting {weighting!r}: use one of {WEIGHTINGS}")

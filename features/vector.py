@@ -164,5 +164,13 @@ def extract_features(acc: np.ndarray, fs_hz: float, method: str = "cov") -> np.n
         Sample rate (Hz).
     method : {"cov", "data"}
         SSI variant.
+
+    Examples
+    --------
+    >>> from generator import presets, simulate_drive
+    >>> drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=0)
+    >>> x = extract_features(drive.acc, 200.0)
+    >>> x.shape == (len(SCHEMA.names),), SCHEMA.version
+    (True, 'ssi-modes/4')
     """
     return feature_vector(analyse(acc, fs_hz, method=method))

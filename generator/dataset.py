@@ -408,8 +408,8 @@ def _check_values(path: Path, arrays: dict[str, np.ndarray], config: Any) -> Non
 
 
 _NOT_IN_DATASETS = ("__main__.py", "plots.py")
-"""Modules that take no part in making a dataset (command lines, figures); the
-study (``features/study/``), a subpackage, is not read either."""
+"""Modules of ``generator/`` and ``features/`` that take no part in making a dataset
+(command lines, figures)."""
 
 
 @functools.cache

@@ -122,6 +122,16 @@ class TyreFaultEnv(gym.Env):
     above 0 alone makes the car faulty at the drawn wheel, and pinned
     ``tyre_deflation_pct`` decide ``wheel`` and ``deflation_pct``.
 
+    ## Example
+    >>> import gymnasium as gym
+    >>> env = gym.make("TyreFault-v0", observation="features")
+    >>> obs, info = env.reset(seed=0, options={"wheel": "fl", "deflation_pct": 30})
+    >>> obs.shape, info["wheel"], info["label"]
+    ((98,), 'fl', 1)
+    >>> obs, reward, terminated, truncated, info = env.step(1)  # declare fl
+    >>> reward, terminated, truncated
+    (1.0, True, False)
+
     ## Version History
     * v0: Initial version (``TyreFault-v0``). The feature observation is
       :data:`features.vector.SCHEMA`, whose ``version`` names its layout; the

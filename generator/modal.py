@@ -153,6 +153,15 @@ def modal_analysis(params: VehicleParams) -> list[Mode]:
     -------
     list of Mode
         Seven modes, each labelled once with one of :data:`LABELS`.
+
+    Examples
+    --------
+    >>> from generator import presets
+    >>> modes = modal_analysis(presets.paper())
+    >>> [m.label for m in modes][:3]
+    ['bounce', 'pitch', 'roll']
+    >>> round(modes[0].f_hz, 3), round(modes[0].zeta, 3)  # damped pole (Hz), damping ratio
+    (1.091, 0.214)
     """
     m = matrices(params)
     masses = np.diag(m.M)

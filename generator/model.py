@@ -12,7 +12,7 @@ printed puts ``+k_f l1`` where the corner geometry of equations 8-11 gives
 ``-k_f l1``: taken literally, the two give the pitch a negative stiffness, so one
 of them is misprinted. The matrices follow equations 8-11 (equation 3, the roll,
 agrees with them), which is what Table 2's pitch frequency needs;
-``tests/test_model.py`` checks them against the scalar equations of motion, corner
+``tests/test_vehicle_equations.py`` checks them against the scalar equations of motion, corner
 by corner, on a car with every corner different.
 
 Tyres (equations 4-7) act between each wheel and the road height ``z_ri`` under

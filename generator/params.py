@@ -176,8 +176,14 @@ class VehicleParams:
     ) -> VehicleParams:
         """A copy with the given tyres deflated (percent of nominal pressure).
 
-        Corners not named keep their current deflation. Example:
-        ``params.with_deflation(fl=30)`` or ``params.with_deflation({"rl": 20, "rr": 20})``.
+        Corners not named keep their current deflation; a mapping works as well as
+        keywords: ``params.with_deflation({"rl": 20, "rr": 20})``.
+
+        Examples
+        --------
+        >>> from generator import presets
+        >>> presets.paper().with_deflation(fl=30).deflation_pct
+        (30.0, 0.0, 0.0, 0.0)
         """
         values = list(self.deflation_pct)
         for name, pct in {**(deflation or {}), **corners}.items():

@@ -20,7 +20,7 @@
       set (the paper adds tyre damping but does not print its value).
 
     Residuals against Table 2 (undamped frequency, damping ratio), checked by
-    ``tests/test_model.py``::
+    ``tests/test_vehicle_equations.py``::
 
         mode      Table 2          paper preset      difference
         bounce    1.0793 / 0.212   1.0793 / 0.2135   -0.00 % / +0.7 %

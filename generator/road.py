@@ -23,7 +23,7 @@ exactly, at every harmonic of every drive, while the right track's power per
 harmonic is ``1 + 2 gamma sqrt(1 - gamma^2) cos(delta)`` times it, ``delta`` the
 random phase difference of the two profiles (0 to 2 times it where
 ``gamma = 0.71``). On average the two tracks are alike; single drives are not
-mirror-symmetric (README, "Roads").
+mirror-symmetric (``docs/simulator.md``, "Roads").
 """
 
 from __future__ import annotations

@@ -428,6 +428,13 @@ def simulate_drive(
 
     Parameters are those of :class:`RoadSpec` and :class:`SensorSpec`, in km/h,
     seconds and Hz; ``seed`` feeds every random draw.
+
+    Examples
+    --------
+    >>> from generator import presets
+    >>> drive = simulate_drive(presets.paper().with_deflation(fl=30), duration_s=30, seed=0)
+    >>> drive.acc.shape  # 30 s at 200 Hz, body corners fl, fr, rl, rr (m/s^2)
+    (6000, 4)
     """
     return simulate_drives(
         params,

@@ -451,3 +451,19 @@ def test_csv_only_options_given_with_a_dataset_are_named_as_ignored(tmp_path, ca
     assert "--units, --sensor-highpass-hz apply to --csv files only; ignored" in err
     evaluate.parse_args(argv[:6])
     assert "ignored" not in capsys.readouterr().err
+
+
+def test_diagnosis_is_a_library_function_that_returns_and_prints_nothing(
+    model_path, clean, tmp_path, capsys
+):
+    from models.checkpoint import load_checkpoint
+    from models.diagnosis import diagnose_files
+
+    model = load_checkpoint(model_path)
+    results = diagnose_files([clean, tmp_path / "missing.csv"], model, model, units="m/s2")
+    assert capsys.readouterr() == ("", "")
+    assert [r["file"] for r in results] == [str(clean), str(tmp_path / "missing.csv")]
+    assert results[0]["error"] is None and results[0]["wheel"] in ("none", "fl", "fr", "rl", "rr")
+    assert "no such file" in results[1]["error"] and results[1]["wheel"] is None
+    _, cli_json = _predict(model_path, clean)
+    assert cli_json[0] == results[0]

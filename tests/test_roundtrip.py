@@ -1,10 +1,10 @@
-"""The round trip the README shows: default training, a simulated CSV, a diagnosis.
+"""The round trip the README shows: train, simulate a CSV, diagnose it.
 
-This trains with ``python train.py``'s built-in defaults (8,000 training, 1,000
-validation and 3,000 healthy calibration drives, about 4 minutes on 2 cores), so
-it is the slowest test; it is what issue 6 asks:
-a drive written by ``python -m generator simulate --deflate rl=35`` is
-predicted as rl with a deflation within 10 percentage points.
+``train.py`` runs as a real process on a reduced configuration (:data:`REDUCED`:
+about a sixth of the default drives), so the test takes a minute, not five; the
+full-size run and its timing are ``benchmarks/train_default.py``. A drive
+written by ``python -m generator simulate --deflate rl=35`` must come out as rl,
+with a deflation within 10 percentage points.
 """
 
 import json
@@ -12,24 +12,33 @@ import json
 import pytest
 from conftest import run_cli
 
+REDUCED = ("--train-episodes", "1500", "--val-episodes", "300", "--calibration-episodes", "500")
+"""train.py's options for the reduced round trip (drives of each default split)."""
 
-@pytest.mark.parametrize("seed", ["0"])
-def test_default_model_diagnoses_a_simulated_rl35_drive(tmp_path, seed):
+
+@pytest.fixture(scope="module")
+def reduced_model(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("roundtrip")
     trained = run_cli(
         "train.py",
+        *REDUCED,
         "--out-dir",
-        str(tmp_path / "runs"),
+        str(folder / "runs"),
         "--cache-dir",
-        str(tmp_path / "cache"),
-        timeout=900,
+        str(folder / "cache"),
+        timeout=600,
     )
     assert trained.returncode == 0, trained.stderr[-2000:]
+    return folder / "runs" / "default" / "model.pt"
+
+
+@pytest.mark.parametrize("seed", ["0"])
+def test_trained_model_diagnoses_a_simulated_rl35_drive(reduced_model, tmp_path, seed):
     drive = tmp_path / "drive.csv"
     simulate = ("simulate", "--deflate", "rl=35", "--duration-s", "120", "--noise", "0.01")
     made = run_cli("-m", "generator", *simulate, "--seed", seed, "--out", str(drive))
     assert made.returncode == 0, made.stderr
-    model = tmp_path / "runs" / "default" / "model.pt"
-    result = run_cli("evaluate.py", "--model", str(model), "--csv", str(drive), "--json")
+    result = run_cli("evaluate.py", "--model", str(reduced_model), "--csv", str(drive), "--json")
     assert result.returncode == 0, result.stderr
     (verdict,) = json.loads(result.stdout)
     assert verdict["error"] is None
