@@ -3,14 +3,15 @@
 Format
 ------
 Comma-separated UTF-8 text (a byte-order mark is accepted), LF or CRLF line
-ends, optional trailing blank lines, ``.csv.gz`` read transparently. One header
+ends, optional trailing blank lines, RFC 4180 quoted fields (a quoted header
+too), ``.csv.gz`` read transparently. One header
 row with a ``time`` column in seconds and the four body-corner channels ``fl``,
 ``fr``, ``rl``, ``rr`` in m/s^2 (or g, or raw units with per-channel factors);
 names are case-insensitive and may come in any order, other columns are ignored
-with a warning. Without a time column the sample rate must be given. Sampling
-must be uniform within 1 % jitter (jitter is resampled onto a uniform grid, with
-a warning); gaps, repeated or backward times, non-numeric, NaN or infinite cells,
-missing, constant or all-zero channels, records shorter than
+with a warning. Without a time column the sample rate must be given. Every time
+stamp must lie within 1 % of a step of a uniform grid (jittered stamps are
+resampled onto the grid, with a warning); gaps, repeated or backward times,
+non-numeric, NaN or infinite cells, missing, constant or all-zero channels, records shorter than
 :data:`MIN_DURATION_S` and sample rates up to :data:`MIN_FS_HZ` are refused with
 one line naming the file and, where it can, the line and column.
 
@@ -23,6 +24,7 @@ Example (what ``python -m generator simulate`` writes)::
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import gzip
 import io
@@ -50,6 +52,9 @@ MIN_FS_HZ = 80.0
 """Sample rates must exceed this (Hz): twice the 40 Hz low-pass of the wheel-hop band,
 whose axle-force statistics reach 35 Hz (:data:`features.axle.SPECTRAL_BANDS_HZ`)."""
 _JITTER_RTOL = 0.01
+"""Time stamps may lie this far from a uniform grid (fraction of a step)."""
+_GRID_FIT_RTOL = 0.001
+"""Allowance for the least-squares grid's own error (fraction of a step)."""
 _RATE_SNAP_RTOL = 1e-4
 MAX_ABS_M_S2 = 1e5
 """Largest magnitude accepted (m/s^2, about 10,000 g): beyond it the units are wrong."""
@@ -147,6 +152,17 @@ def _open_text(path: Path) -> str:
         raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start})") from None
 
 
+def _unquoted(lines: list[str]) -> list[str]:
+    """Lines with RFC 4180 quoting undone: ``"fl"`` is ``fl``, a doubled quote one quote.
+
+    A comma inside a quoted field becomes ``;``: such a field is text (of an
+    ignored column, or not a number), and the column count stays the header's.
+    """
+    return [
+        ",".join(cell.replace(",", ";") for cell in row) for row in csv.reader(lines, strict=False)
+    ]
+
+
 def _header(path: Path, line: str, fs_hz: float | None) -> tuple[list[int], list[str], list[str]]:
     names = [name.strip().lower() for name in line.split(",")]
     seen = set()
@@ -208,32 +224,43 @@ def _uniform(
         k = int(bad[0])
         what = "is duplicated" if steps[k] == 0 else "goes backwards"
         raise RecordingError(f"{path}: line {k + 3}: time {time[k + 1]:g} s {what}")
-    dt = float(np.median(steps))
     # The grid's step is the mean one, so that it spans the record exactly: a median
     # step above the mean would run the grid past the last sample.
     mean_dt = float(time[-1] - time[0]) / (time.size - 1)
     grid = time[0] + mean_dt * np.arange(time.size)
     resolution = _stamp_resolution(time)
-    if resolution <= 0.4 * dt and np.max(np.abs(time - grid)) <= 1.001 * resolution:
+    if resolution <= 0.4 * mean_dt and np.max(np.abs(time - grid)) <= 1.001 * resolution:
         # Uniform samples whose stamps were rounded (300 Hz in milliseconds): the steps
         # alternate 3 and 4 ms, but every stamp lies within its last digit of the grid.
         # A missing sample puts some stamp at least half a step off the grid.
         return acc, _snapped_rate(1.0 / mean_dt)
-    deviation = np.abs(steps - dt) / dt
-    worst = int(np.argmax(deviation))
-    if deviation[worst] > _JITTER_RTOL:
-        # The first step that not even the stamps' rounding explains.
-        allowed = _JITTER_RTOL + 1.001 * resolution / dt
-        first = int(np.flatnonzero(deviation > min(allowed, deviation[worst]) - 1e-12)[0])
+    # Each stamp is judged by its distance from the uniform grid that fits all of them
+    # best (least squares); two neighbours 1 % off either way make a step 2 % off, so
+    # a step beyond that, or beyond what the stamps' rounding explains, is a gap.
+    rounding = 1.001 * resolution / mean_dt
+    deviation = np.abs(steps - mean_dt) / mean_dt
+    if np.any(deviation > 2 * _JITTER_RTOL + rounding):
+        first = int(np.flatnonzero(deviation > 2 * _JITTER_RTOL + rounding)[0])
         raise RecordingError(
             f"{path}: line {first + 3}: time step {steps[first]:.6g} s differs by "
-            f"{100 * deviation[first]:.1f} % from the median {dt:.6g} s (a gap or non-uniform "
-            "sampling; at most 1 % jitter is accepted)"
+            f"{100 * deviation[first]:.1f} % from the mean {mean_dt:.6g} s (a gap or non-uniform "
+            "sampling; stamps within 1 % of a step of a uniform grid are accepted)"
         )
-    if deviation[worst] > 1e-6:
+    index = np.arange(time.size)
+    slope, offset = np.polyfit(index, time, 1)
+    off_grid = np.abs(time - (offset + slope * index)) / slope
+    worst = int(np.argmax(off_grid))
+    if off_grid[worst] > _JITTER_RTOL + _GRID_FIT_RTOL + rounding:
+        raise RecordingError(
+            f"{path}: line {worst + 2}: time {time[worst]:.6g} s lies "
+            f"{100 * off_grid[worst]:.1f} % of a step off the uniform grid (non-uniform "
+            "sampling; stamps within 1 % of a step of a uniform grid are accepted)"
+        )
+    if np.max(deviation) > 1e-6:
         acc = np.column_stack([np.interp(grid, time, acc[:, c]) for c in range(acc.shape[1])])
         warnings.append(
-            f"sampling jitter up to {100 * deviation[worst]:.2f} %: resampled onto a uniform grid"
+            f"sampling jitter up to {100 * off_grid[worst]:.2f} % of a step: resampled onto "
+            "a uniform grid"
         )
     return acc, _snapped_rate(1.0 / mean_dt)
 
@@ -322,6 +349,8 @@ def read_recording(
     if units not in UNITS:
         raise RecordingError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
     lines = _open_text(path).splitlines()
+    if any('"' in line for line in lines):
+        lines = _unquoted(lines)
     while lines and not lines[-1].strip():
         lines.pop()
     if len(lines) < 2:

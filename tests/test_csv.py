@@ -467,3 +467,36 @@ def test_diagnosis_is_a_library_function_that_returns_and_prints_nothing(
     assert "no such file" in results[1]["error"] and results[1]["wheel"] is None
     _, cli_json = _predict(model_path, clean)
     assert cli_json[0] == results[0]
+
+
+def test_stamps_jittered_by_one_percent_of_a_step_are_accepted(clean, tmp_path):
+    # Each stamp within +-1 % of a step of the grid: neighbours can then differ by up to
+    # 2 % of a step, which a check of the steps alone refused. 1.5 % off the grid is not
+    # uniform sampling.
+    header, rows = _rows(clean)
+    signs = np.resize([0.0099, -0.0099], len(rows))
+    shifted = [[repr(0.005 * (k + float(signs[k]))), *r[1:]] for k, r in enumerate(rows)]
+    rec = read_recording(_write(tmp_path / "jitter1.csv", header, shifted))
+    assert any("jitter" in w for w in rec.warnings)
+    np.testing.assert_allclose(rec.fs_hz, 200.0, rtol=1e-4)
+    worse = [list(r) for r in shifted]
+    worse[500][0] = repr(0.005 * (500 + 0.015))
+    with pytest.raises(RecordingError, match=r"line 502: time .*within 1 % of a step"):
+        read_recording(_write(tmp_path / "jitter2.csv", header, worse))
+    # A clock that wanders 2 % of a step off the grid and back, in steps no check of
+    # neighbours would see.
+    wander = 0.02 * np.interp(np.arange(len(rows)), [0, 1000, 1100, 1200], [0, 0, 1, 0])
+    drifting = [[repr(0.005 * (k + float(wander[k]))), *r[1:]] for k, r in enumerate(rows)]
+    with pytest.raises(RecordingError, match=r"line 1102: time .* off the uniform grid"):
+        read_recording(_write(tmp_path / "jitter3.csv", header, drifting))
+
+
+def test_rfc4180_quoted_fields_and_a_quoted_header_are_read(clean, tmp_path):
+    header, rows = _rows(clean)
+    quoted = [f'"{h}"' for h in header] + ['"note, free text"']
+    body = [
+        [f'"{v}"' if k % 2 else v for k, v in enumerate(r)] + ['"left lane, ""wet"""'] for r in rows
+    ]
+    rec = read_recording(_write(tmp_path / "quoted.csv", quoted, body))
+    np.testing.assert_array_equal(rec.acc, read_recording(clean).acc)
+    assert rec.warnings == ("ignored columns: note; free text",)
