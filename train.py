@@ -43,14 +43,23 @@ from common.errors import ProjectError
 from common.io import atomic_write_bytes
 from common.workers import keep_freed_memory
 from features.vector import SCHEMA
+from generator.calibration import CalibratedConfig, FleetRanges, cached_calibrated
 from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.scenario import FAULT_CLASSES, ScenarioRanges, ranges_from_dict
 from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
+from models.calibrated import (
+    LOW_PCT,
+    CalibratedBaseline,
+    CalibratedTyreModel,
+    save_calibrated,
+)
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
 from models.config import SPLIT_SEEDS, TrainConfig, default_ranges, run_record
-from models.metrics import scores, table
+from models.metrics import scores, table, tyre_scores, tyre_table
 
+FLEET = FleetRanges()
+"""The calibrated model's fleet: every vehicle class, its default randomisation."""
 PROG = "train.py"
 ERRORS = (ProjectError, OSError, ValueError)  # user-input errors: one line each
 
@@ -66,6 +75,62 @@ def default_split(name: str, episodes: int, config: TrainConfig, ranges: Scenari
         ranges=ranges,
     )
     return cached(data_config, config.cache_dir, name, workers=config.workers)
+
+
+def calibrated_split(
+    name: str, cars: int, config: TrainConfig, ranges: FleetRanges = FLEET
+) -> Dataset:
+    """A default split of the calibrated model: ``cars`` cars of the wide fleet, each
+    with its reference and test drives (seed :data:`~models.config.SPLIT_SEEDS`)."""
+    data_config = CalibratedConfig(
+        episodes=cars * config.tests_per_car,
+        seed=SPLIT_SEEDS[name],
+        reference_drives=config.reference_drives,
+        tests_per_car=config.tests_per_car,
+        duration_s=config.duration_s,
+        fs_hz=config.fs,
+        ranges=ranges,
+    )
+    return cached_calibrated(data_config, config.cache_dir, name, workers=config.workers)
+
+
+def train_calibrated(config: TrainConfig, out: Path) -> dict[str, dict]:
+    """Train the calibrated model and fit the calibrated baseline on the wide fleet;
+    write ``out/calibrated.pt``; return both one's validation scores."""
+    splits = {
+        "cal_train": calibrated_split("cal_train", config.calibrated_cars, config),
+        "cal_val": calibrated_split("cal_val", config.calibrated_val_cars, config),
+    }
+    if config.calibrated_healthy_cars:
+        healthy_only = dataclasses.replace(FLEET, low_count_shares=(1.0, 0.0, 0.0, 0.0, 0.0))
+        cars = config.calibrated_healthy_cars
+        splits["cal_calibration"] = calibrated_split("cal_calibration", cars, config, healthy_only)
+    arrays = {
+        name: (d.arrays["features"], d.arrays["ref_features"], d.arrays["tyre_loss_pct"])
+        for name, d in splits.items()
+    }
+    model = CalibratedTyreModel(max_epochs=config.epochs, seed=config.seed, device=config.device)
+    model.fit(*arrays["cal_train"], *arrays["cal_val"])
+    # The alarm threshold from every healthy drive it was not trained on.
+    held_out = [arrays[name] for name in splits if name != "cal_train"]
+    healthy = [~(loss >= LOW_PCT).any(axis=1) for _, _, loss in held_out]
+    model.calibrate(
+        np.concatenate([x[h] for (x, _, _), h in zip(held_out, healthy, strict=True)]),
+        np.concatenate([r[h] for (_, r, _), h in zip(held_out, healthy, strict=True)]),
+    )
+    baseline = CalibratedBaseline().fit(*arrays["cal_train"])
+    record = {
+        **{f"{name}_meta": d.meta["config"] for name, d in splits.items()},
+        "code_fingerprint": splits["cal_train"].meta.get("code_fingerprint"),
+        "epochs_run": len(model.history_),
+        **dataclasses.asdict(config),
+    }
+    save_calibrated(model, out / "calibrated.pt", config=record, baseline=baseline)
+    x, r, loss = arrays["cal_val"]
+    return {
+        name: tyre_scores(loss, p.predict_low(x, r), p.predict_loss(x, r))
+        for name, p in (("calibrated model", model), ("calibrated baseline", baseline))
+    }
 
 
 def targets(data: Dataset) -> np.ndarray:
@@ -121,7 +186,7 @@ def parse_args(argv: list[str] | None) -> TrainConfig:
     output_folder(
         str(Path(config.out_dir) / config.name),
         "--out-dir/--name",
-        ("model.pt", "baseline.json", "history.json"),
+        ("model.pt", "baseline.json", "history.json", "calibrated.pt"),
     )
     if not (config.train and config.val):
         output_folder(config.cache_dir, "--cache-dir")
@@ -237,14 +302,30 @@ def main(argv: list[str] | None = None) -> int:
     save_checkpoint(model, out / "model.pt", config=record, metrics=metrics)
     baseline.save(out / "baseline.json")
     atomic_write_bytes(out / "history.json", json.dumps(model.history_).encode())
+
+    # 5. The calibrated model, on cars of every class with their own reference drives
+    #    (none: a calibrated model of an earlier run would not match this one's).
+    if config.calibrated_cars:
+        calibrated = train_calibrated(config, out)
+    else:
+        calibrated = {}
+        (out / "calibrated.pt").unlink(missing_ok=True)
     in_sample = "" if calibration is None else " and the calibration split's"
     print(
         f"validation split ({len(val)} drives, {val.path}; its healthy drives{in_sample} set "
         "the alarm threshold, so its false-alarm rate is the budget's, not a test)"
     )
     print(table({"model": metrics["model"], "baseline": metrics["baseline"]}))
+    if calibrated:
+        print(
+            f"\ncalibrated, validation fleet ({config.calibrated_val_cars} cars, "
+            f"{config.reference_drives} reference drives each; its healthy drives set the "
+            "alarm threshold)"
+        )
+        print(tyre_table(calibrated))
     elapsed = time.perf_counter() - started
-    print(f"wrote {out / 'model.pt'} and {out / 'baseline.json'} in {elapsed:.0f} s")
+    files = ("model.pt", "baseline.json", *(("calibrated.pt",) if calibrated else ()))
+    print(f"wrote {', '.join(str(out / f) for f in files)} in {elapsed:.0f} s")
     return 0
 
 

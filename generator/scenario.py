@@ -170,12 +170,8 @@ class Scenario:
         def scaled(values: tuple[float, ...], factors: tuple[float, ...]) -> tuple[float, ...]:
             return tuple(v * f for v, f in zip(values, factors, strict=True))
 
-        base = car_variant(base, self.car_id, self.car_spread_pct)
+        base = with_payload(car_variant(base, self.car_id, self.car_spread_pct), self.payload_kg)
         return base.replace(
-            sprung_mass_kg=base.sprung_mass_kg + self.payload_kg,
-            pitch_inertia_kgm2=base.pitch_inertia_kgm2
-            + self.payload_kg * _PAYLOAD_PITCH_RADIUS_M**2,
-            roll_inertia_kgm2=base.roll_inertia_kgm2 + self.payload_kg * _PAYLOAD_ROLL_RADIUS_M**2,
             spring_n_per_m=scaled(base.spring_n_per_m, self.spring_factor),
             damper_ns_per_m=scaled(base.damper_ns_per_m, self.damper_factor),
             unsprung_mass_kg=scaled(base.unsprung_mass_kg, self.unsprung_factor),
@@ -199,6 +195,15 @@ class Scenario:
     def to_info(self) -> dict[str, object]:
         """Plain values for ``info`` dictionaries and dataset columns."""
         return dataclasses.asdict(self)
+
+
+def with_payload(params: VehicleParams, payload_kg: float) -> VehicleParams:
+    """``params`` carrying ``payload_kg`` on the seats: a heavier body with larger inertias."""
+    return params.replace(
+        sprung_mass_kg=params.sprung_mass_kg + payload_kg,
+        pitch_inertia_kgm2=params.pitch_inertia_kgm2 + payload_kg * _PAYLOAD_PITCH_RADIUS_M**2,
+        roll_inertia_kgm2=params.roll_inertia_kgm2 + payload_kg * _PAYLOAD_ROLL_RADIUS_M**2,
+    )
 
 
 _CAR_GROUPS = (

@@ -76,8 +76,9 @@ def save_checkpoint(
     atomic_write_bytes(path, buf.getvalue())
 
 
-def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The raw checkpoint dict (weights-only load), or a clear :class:`CheckpointError`."""
+def read_checkpoint(path: str | os.PathLike[str], fmt: str = FORMAT) -> dict[str, Any]:
+    """The raw checkpoint dict of format ``fmt`` (weights-only load), or a clear
+    :class:`CheckpointError`."""
     path = existing_file(path, CheckpointError)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
@@ -87,10 +88,8 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
             f"{path}: not a readable checkpoint ({type(exc).__name__}: not a torch file, "
             "damaged, or holding more than tensors and plain values)"
         ) from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(
-            f"{path}: not a checkpoint of this project (format {FORMAT} expected)"
-        )
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise CheckpointError(f"{path}: not a checkpoint of this project (format {fmt} expected)")
     return payload
 
 

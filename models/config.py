@@ -30,6 +30,10 @@ SPLIT_SEEDS: dict[str, int] = {
     "test": 3000,
     "unseen_cars": 4000,
     "road_E": 5000,
+    "cal_train": 6000,
+    "cal_val": 6500,
+    "cal_calibration": 6700,
+    "cal_test": 7000,
 }
 """Master seed of every default split. Episode seeds are children of a split's master
 seed (:func:`generator.dataset.episode_seeds`), so distinct master seeds give splits
@@ -87,6 +91,17 @@ class TrainConfig:
     """worker processes that make the default splits (default: all cores)"""
     cache_dir: str = CACHE_DIR
     """folder of the cached default splits"""
+    calibrated_cars: int = 600
+    """cars of the calibrated model's training fleet, of every vehicle class (0: no
+    calibrated model)"""
+    calibrated_val_cars: int = field(default=150, metadata={"minimum": 1})
+    """cars of its validation fleet (early stopping, alarm threshold)"""
+    calibrated_healthy_cars: int = 100
+    """cars of its healthy-only calibration fleet (alarm threshold; 0: none)"""
+    reference_drives: int = field(default=3, metadata={"minimum": 1})
+    """healthy reference drives of every car of the calibrated fleets"""
+    tests_per_car: int = field(default=4, metadata={"minimum": 1})
+    """test drives of every car of the calibrated fleets"""
 
 
 TRAIN_DEFAULTS = TrainConfig()

@@ -23,12 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from features.analysis import analyse
-from features.errors import FeaturesError
+from features.analysis import Analysis, analyse
+from features.errors import FeaturesError, RecordingError
 from features.recording import CHANNELS, Recording, analysis_samples, read_recording
 from features.vector import SCHEMA, feature_vector
 from generator.scenario import FAULT_CLASSES
 from models.config import TrainedSetup
+from models.profile import CarProfile
 
 OOD_SIGMA = 6.0
 """A standardised feature beyond this many training standard deviations is out of distribution."""
@@ -38,6 +39,14 @@ USUALLY_FOUND = 0.9
 
 GAIN_WARNING = 0.1
 """A sensor whose estimated relative gain is off by more than this fraction gets a warning (-)."""
+
+GAIN_MATCH = 0.1
+"""A record whose relative sensor gains differ from the references' by more than this
+fraction was not measured by the same sensors (-)."""
+
+FAR_FROM_REFERENCES = 12.0
+"""A test window whose RMS deviation from the references exceeds this many within-car
+scatters lies beyond anything the calibrated model was trained on (-)."""
 
 
 def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:
@@ -121,29 +130,24 @@ def majority(labels: np.ndarray, proba: np.ndarray) -> int:
     return int(tied[np.argmax(np.asarray(proba).mean(axis=0)[tied])])
 
 
-def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]:
-    """Verdict, probabilities, modes, spread and warnings for one recording.
-
-    ``predictor`` gives the verdict (the classifier or the baseline); ``model`` is the
-    classifier, whose checkpoint says the window and rate and whose training
-    distribution the out-of-distribution checks use.
-    """
-    setup = TrainedSetup.from_config(model.config_)
+def window_features(
+    recording: Recording, setup: TrainedSetup
+) -> tuple[list[Analysis], np.ndarray, list[str]]:
+    """Analyses and feature vectors of the windows of ``recording`` (module docstring),
+    with the reading's warnings and the resampling's."""
     acc, fs, resampled = analysis_samples(recording, setup.fs_hz, "the model's")
     warnings = list(recording.warnings)
     if resampled:
         warnings.append(resampled)
-    parts = windows(acc, fs, setup.duration_s)
-    analyses = [analyse(w, fs) for w in parts]
-    x = np.array([feature_vector(a) for a in analyses])
-    proba = predictor.predict_proba(x)
-    labels = predictor.predict(x)
-    deflation = predictor.predict_deflation(x)
-    mean = proba.mean(axis=0)
-    verdict = majority(labels, proba)
-    agree = labels == verdict
+    analyses = [analyse(w, fs) for w in windows(acc, fs, setup.duration_s)]
+    return analyses, np.array([feature_vector(a) for a in analyses]), warnings
+
+
+def _ood_warnings(model: Any, x: np.ndarray) -> list[str]:
+    """Out-of-distribution warnings of feature vectors ``x`` against ``model``'s training."""
     odd = sorted({name for row in x for name in out_of_distribution(model, row)})
     lost = sorted({name for row in x for name in missing_modes(model, row)})
+    out = []
     for names, what, hint in (
         (
             odd,
@@ -158,29 +162,253 @@ def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]
     ):
         if names:
             listed = ", ".join(names[:4]) + (", ..." if len(names) > 4 else "")
-            warnings.append(
+            out.append(
                 f"out of distribution: {len(names)} {what} ({listed}); "
                 f"{hint} treat the verdict with caution"
             )
+    return out
+
+
+def diagnose(recording: Recording, predictor: Any, model: Any) -> dict[str, Any]:
+    """Verdict, probabilities, modes, spread and warnings for one recording, uncalibrated.
+
+    ``predictor`` gives the verdict (the classifier or the baseline); ``model`` is the
+    classifier, whose checkpoint says the window and rate and whose training
+    distribution the out-of-distribution checks use. The per-tyre keys name the one
+    wheel the 5-class view can name: ``deflations_pct`` holds its deflation and 0
+    for the others, ``low_tyres`` it alone.
+    """
+    analyses, x, warnings = window_features(recording, TrainedSetup.from_config(model.config_))
+    proba = predictor.predict_proba(x)
+    labels = predictor.predict(x)
+    deflation = predictor.predict_deflation(x)
+    mean = proba.mean(axis=0)
+    verdict = majority(labels, proba)
+    agree = labels == verdict
+    ood = _ood_warnings(model, x)
+    warnings.extend(ood)
     warnings.extend(gain_warnings([a.identification.gains for a in analyses]))
-    if len(parts) > 1 and agree.mean() < 1:
-        warnings.append(f"windows disagree: {agree.sum()} of {len(parts)} support the verdict")
+    if len(analyses) > 1 and agree.mean() < 1:
+        warnings.append(f"windows disagree: {agree.sum()} of {len(analyses)} support the verdict")
+    loss = float(np.median(deflation[agree])) if verdict else 0.0
     return {
         "file": recording.source,
         "wheel": FAULT_CLASSES[verdict],
-        "deflation_pct": float(np.median(deflation[agree])) if verdict else 0.0,
+        "deflation_pct": loss,
         "probabilities": {c: float(p) for c, p in zip(FAULT_CLASSES, mean, strict=True)},
-        "windows": len(parts),
+        "windows": len(analyses),
         "spread": {
             "agreeing_windows": float(agree.mean()),
             "deflation_std_pct": float(np.std(deflation[agree])) if verdict else 0.0,
             "probability_std": float(np.std(proba[:, verdict])),
         },
-        "out_of_distribution": bool(odd or lost),
+        "out_of_distribution": bool(ood),
         "modes": [m.to_dict() for m in analyses[0].modes],
         "warnings": warnings,
         "error": None,
+        "deflations_pct": {c: loss if FAULT_CLASSES[verdict] == c else 0.0 for c in CHANNELS},
+        "low_tyres": [FAULT_CLASSES[verdict]] if verdict else [],
+        "calibrated": False,
     }
+
+
+def _deviation_rms(x: np.ndarray, reference: np.ndarray, scatter: np.ndarray) -> np.ndarray:
+    """RMS over the features found in both of ``(x - reference) / scatter`` per row (-)."""
+    z = (np.atleast_2d(x) - reference) / scatter
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(np.nanmean(z**2, axis=1))
+
+
+def diagnose_calibrated(
+    recording: Recording, model: Any, calibrated: Any, profile: CarProfile
+) -> dict[str, Any]:
+    """Each tyre's verdict against the car's healthy reference drives (``profile``).
+
+    Every window of the record is diagnosed by ``calibrated`` against all the
+    reference windows; a tyre is low when most windows judge it so, its loss is
+    the windows' median. ``probabilities`` holds the windows' mean probability that
+    each tyre is low, and under ``"none"`` that none is (the tyres taken as
+    independent). Raises :class:`~features.errors.RecordingError` when the record's
+    sensors cannot be matched to the references'.
+    """
+    setup = TrainedSetup.from_config(model.config_)
+    analyses, x, warnings = window_features(recording, setup)
+    gains = [a.identification.gains for a in analyses]
+    mismatch = sensor_mismatch(profile.gains, gains)
+    if mismatch:
+        raise RecordingError(f"{recording.source}: {mismatch}")
+    refs = np.broadcast_to(profile.windows, (len(x), *profile.windows.shape))
+    proba = calibrated.predict_low_proba(x, refs)
+    low_windows = calibrated.predict_low(x, refs)
+    losses = calibrated.predict_loss(x, refs)
+    low = low_windows.mean(axis=0) > 0.5
+    loss = np.median(losses, axis=0)
+    worst = int(np.argmax(np.where(low, loss, -np.inf))) if low.any() else -1
+    verdict = worst + 1
+    agree = (low_windows == low).all(axis=1)
+    far = _deviation_rms(x, profile.windows.mean(axis=0), calibrated.scatter_)
+    if np.max(far) > FAR_FROM_REFERENCES:
+        warnings.append(
+            f"far from the reference drives (RMS deviation {np.max(far):.1f} within-car "
+            "scatters): another car or sensor mounting, or a road or speed unlike the "
+            "references'? treat the verdict with caution"
+        )
+    warnings.extend(gain_warnings(gains))
+    if len(analyses) > 1 and agree.mean() < 1:
+        warnings.append(f"windows disagree: {agree.sum()} of {len(analyses)} support the verdict")
+    p_none = np.prod(1 - proba, axis=1)
+    return {
+        "file": recording.source,
+        "wheel": FAULT_CLASSES[verdict],
+        "deflation_pct": float(loss[worst]) if verdict else 0.0,
+        "probabilities": {
+            "none": float(p_none.mean()),
+            **{c: float(p) for c, p in zip(CHANNELS, proba.mean(axis=0), strict=True)},
+        },
+        "windows": len(analyses),
+        "spread": {
+            "agreeing_windows": float(agree.mean()),
+            "deflation_std_pct": float(np.std(losses[:, worst])) if verdict else 0.0,
+            "probability_std": float(np.std(p_none if not verdict else proba[:, worst])),
+        },
+        "out_of_distribution": bool(np.max(far) > FAR_FROM_REFERENCES),
+        "modes": [m.to_dict() for m in analyses[0].modes],
+        "warnings": warnings,
+        "error": None,
+        "deflations_pct": {c: float(v) for c, v in zip(CHANNELS, loss, strict=True)},
+        "low_tyres": [c for c, is_low in zip(CHANNELS, low, strict=True) if is_low],
+        "calibrated": True,
+    }
+
+
+def sensor_mismatch(reference: np.ndarray | None, gains: list[np.ndarray | None]) -> str | None:
+    """Why a record's sensors cannot be the references' (relative gains apart by more
+    than :data:`GAIN_MATCH`), or None."""
+    found = [g for g in gains if g is not None]
+    if reference is None or not found:
+        return None
+    ratio = np.log(np.median(found, axis=0)) - np.log(reference)
+    ratio -= ratio.mean()
+    k = int(np.argmax(np.abs(ratio)))
+    if abs(np.expm1(ratio[k])) <= GAIN_MATCH:
+        return None
+    return (
+        f"its sensors do not match the reference drives' (sensor {CHANNELS[k]} reads "
+        f"{100 * np.expm1(ratio[k]):+.0f} % against them): the same sensors, mounting and "
+        "channel order are needed"
+    )
+
+
+UNCALIBRATED = (
+    "not calibrated: judged against the training fleet, which assumes a car like it; "
+    "give this car's healthy reference drives (--reference or --profile) for a verdict "
+    "against its own reset"
+)
+"""The warning of every verdict made without references."""
+
+MIN_REFERENCE_S = 120.0
+"""Shortest total length of the reference drives (s): three drives of 60 s, say."""
+
+REFERENCE_DISAGREEMENT = 6.0
+"""A reference window whose RMS deviation from the other references' mean exceeds this
+many within-car scatters disagrees with them beyond their expected scatter (-)."""
+
+FAULTY_REFERENCE_PCT = 25.0
+"""A reference drive the uncalibrated model reads as this low or lower gets a warning (%)."""
+
+
+def _read(path: str | os.PathLike[str], options: Mapping[str, Any]) -> Recording:
+    return read_recording(
+        path,
+        fs_hz=options.get("fs_hz"),
+        units=options.get("units", "m/s2"),
+        scale=dict(options.get("scale") or {}),
+        sensor_highpass_hz=options.get("sensor_highpass_hz", 0.0),
+    )
+
+
+def build_profile(
+    paths: Sequence[str | os.PathLike[str]],
+    model: Any,
+    calibrated: Any,
+    fingerprint: str,
+    **options: Any,
+) -> tuple[CarProfile, list[str]]:
+    """Learn a car's profile from its healthy reference drives; with the warnings.
+
+    ``options`` are :func:`diagnose_files`' reading options. Warned about: a
+    reference whose windows disagree with the other references' beyond their
+    expected scatter, one the uncalibrated ``model`` reads as a low tyre (a tyre low
+    at the reset would be learnt as normal), and the warnings of reading each file.
+
+    Raises
+    ------
+    RecordingError
+        For a reference that cannot be read or analysed, references shorter than
+        :data:`MIN_REFERENCE_S` in total, or references measured by different sensors.
+    """
+    setup = TrainedSetup.from_config(model.config_)
+    rows, references, gains, warnings = [], [], [], []
+    for path in paths:
+        recording = _read(path, options)
+        analyses, x, notes = window_features(recording, setup)
+        warnings.extend(f"reference {recording.source}: {w}" for w in notes)
+        labels = model.predict(x)
+        verdict = majority(labels, model.predict_proba(x))
+        loss = float(np.median(model.predict_deflation(x)[labels == verdict])) if verdict else 0.0
+        if verdict and loss >= FAULTY_REFERENCE_PCT:
+            warnings.append(
+                f"reference {recording.source} looks like a drive with the "
+                f"{FAULT_CLASSES[verdict]} tyre {loss:.0f} % low (uncalibrated model): a tyre "
+                "low at the reset is learnt "
+                "as normal; check the pressures and reset again"
+            )
+        rows.append(x)
+        gains.append([a.identification.gains for a in analyses])
+        references.append(
+            {
+                "file": recording.source,
+                "fs_hz": recording.fs_hz,
+                "duration_s": recording.duration_s,
+                "windows": len(x),
+                "verdict": FAULT_CLASSES[verdict],
+            }
+        )
+    total = sum(r["duration_s"] for r in references)
+    if total < MIN_REFERENCE_S:
+        raise RecordingError(
+            f"the reference drives hold {total:.0f} s; at least {MIN_REFERENCE_S:.0f} s in total "
+            "are needed (for example 3 drives of 60 s at different speeds)"
+        )
+    found = [g for per_file in gains for g in per_file if g is not None]
+    reference_gains = np.median(found, axis=0) if found else None
+    for r, per_file in zip(references, gains, strict=True):
+        mismatch = sensor_mismatch(reference_gains, per_file)
+        if mismatch:
+            raise RecordingError(
+                f"reference {r['file']}: "
+                + mismatch.replace("the reference drives'", "the other references'")
+            )
+    windows_all = np.concatenate(rows)
+    if len(rows) > 1:
+        for r, x in zip(references, rows, strict=True):
+            others = np.concatenate([y for y in rows if y is not x])
+            far = _deviation_rms(x, np.nanmean(others, axis=0), calibrated.scatter_)
+            if np.max(far) > REFERENCE_DISAGREEMENT:
+                warnings.append(
+                    f"reference {r['file']} disagrees with the other references (RMS deviation "
+                    f"{np.max(far):.1f} within-car scatters): the same car, sensors and tyres "
+                    "at the reset pressures are needed"
+                )
+    profile = CarProfile(
+        windows=windows_all,
+        references=tuple(references),
+        gains=reference_gains,
+        window_s=setup.duration_s,
+        fs_hz=setup.fs_hz,
+        model_fingerprint=fingerprint,
+    )
+    return profile, warnings
 
 
 def diagnose_files(
@@ -192,6 +420,8 @@ def diagnose_files(
     units: str = "m/s2",
     scale: Mapping[str, float] | None = None,
     sensor_highpass_hz: float = 0.0,
+    calibrated: Any = None,
+    profile: CarProfile | None = None,
 ) -> list[dict[str, Any]]:
     """Diagnose every recording of ``paths``: one result dict per file, in order.
 
@@ -209,26 +439,35 @@ def diagnose_files(
         Per-channel factors (``{"fl": 0.31, ...}``) the samples are multiplied by.
     sensor_highpass_hz : float
         Corner (Hz) of the sensors' AC coupling, divided out of each file; 0: none.
+    calibrated, profile : optional
+        A calibrated model (:class:`models.calibrated.CalibratedTyreModel`) and the
+        car's profile (:func:`build_profile`): each file is then diagnosed against
+        the car's references (:func:`diagnose_calibrated`); without them, against
+        the training fleet, with the :data:`UNCALIBRATED` warning.
 
     Returns
     -------
     list of dict
-        :func:`diagnose`'s result per file; a file that cannot be read or analysed
-        gets ``"error"`` (one line) and None for its verdict, so one bad file does
-        not stop the others.
+        :func:`diagnose`'s (or :func:`diagnose_calibrated`'s) result per file; a file
+        that cannot be read or analysed gets ``"error"`` (one line) and None for its
+        verdict, so one bad file does not stop the others.
     """
+    options = {
+        "fs_hz": fs_hz,
+        "units": units,
+        "scale": scale,
+        "sensor_highpass_hz": sensor_highpass_hz,
+    }
     trained_corner = TrainedSetup.from_config(model.config_).sensor_highpass_hz
     results = []
     for path in paths:
         try:
-            recording = read_recording(
-                path,
-                fs_hz=fs_hz,
-                units=units,
-                scale=dict(scale or {}),
-                sensor_highpass_hz=sensor_highpass_hz,
-            )
-            result = diagnose(recording, predictor, model)
+            recording = _read(path, options)
+            if profile is not None and calibrated is not None:
+                result = diagnose_calibrated(recording, model, calibrated, profile)
+            else:
+                result = diagnose(recording, predictor, model)
+                result["warnings"].append(UNCALIBRATED)
         except (FeaturesError, OSError) as exc:
             message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             message = message.removeprefix(f"{path}: ")  # the file is named once, below
@@ -241,6 +480,9 @@ def diagnose_files(
                     "modes": [],
                     "warnings": [],
                     "error": message,
+                    "deflations_pct": None,
+                    "low_tyres": None,
+                    "calibrated": profile is not None and calibrated is not None,
                 }
             )
             continue

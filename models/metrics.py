@@ -215,3 +215,90 @@ def _bin(b: dict[str, Any]) -> str:
     if not b["n"]:
         return "-"
     return f"{100 * b['detection_rate']:.0f} / {100 * b['localisation_accuracy']:.0f} %"
+
+
+def tyre_scores(
+    loss_pct: np.ndarray,
+    low_pred: np.ndarray,
+    loss_pred: np.ndarray | None = None,
+    low_pct: float = 10.0,
+) -> dict[str, Any]:
+    """Per-tyre scores of a diagnosis that may name one to four low tyres.
+
+    Parameters
+    ----------
+    loss_pct : ndarray, shape (N, 4)
+        Each tyre's true pressure loss against the reset (%).
+    low_pred : ndarray of bool, shape (N, 4)
+        The tyres judged low.
+    loss_pred : ndarray, shape (N, 4), optional
+        The estimated losses (%), for the per-tyre MAE.
+    low_pct : float
+        A tyre is truly low from this loss on (%).
+
+    Returns
+    -------
+    dict
+        ``n``, ``healthy``, ``false_alarm_rate`` (healthy drives with any tyre judged
+        low); one low tyre: ``one_tyre`` per loss bin (``10-20``, ``20-30``, ``30+``)
+        with ``n``, ``detected`` (any alarm) and ``right_tyre`` (exactly that tyre
+        judged low); ``multi_exact_set`` (two to four low tyres: exactly the low set
+        named) and its ``n``; ``diffuse_detected`` (all four low by 20 % or more: any
+        alarm) and its ``n``; ``loss_mae_pp`` over every tyre of every drive.
+    """
+    loss = np.asarray(loss_pct, dtype=np.float64)
+    truth = loss >= low_pct
+    low_pred = np.asarray(low_pred, dtype=bool)
+    count = truth.sum(axis=1)
+    alarm = low_pred.any(axis=1)
+    exact = (low_pred == truth).all(axis=1)
+    healthy = count == 0
+
+    def rate(mask: np.ndarray, hit: np.ndarray) -> float | None:
+        return float(hit[mask].mean()) if mask.any() else None
+
+    one = count == 1
+    worst = loss.max(axis=1)
+    bins = {}
+    for name, lo, hi in (("10-20", 10.0, 20.0), ("20-30", 20.0, 30.0), ("30+", 30.0, np.inf)):
+        m = one & (worst >= lo) & (worst < hi)
+        bins[name] = {"n": int(m.sum()), "detected": rate(m, alarm), "right_tyre": rate(m, exact)}
+    multi = count >= 2
+    diffuse = (loss >= 20.0).all(axis=1)
+    out: dict[str, Any] = {
+        "n": len(loss),
+        "healthy": int(healthy.sum()),
+        "false_alarm_rate": rate(healthy, alarm),
+        "one_tyre": bins,
+        "multi_n": int(multi.sum()),
+        "multi_exact_set": rate(multi, exact),
+        "diffuse_n": int(diffuse.sum()),
+        "diffuse_detected": rate(diffuse, alarm),
+        "diffuse_all_four": rate(diffuse, low_pred.all(axis=1)),
+    }
+    if loss_pred is not None:
+        out["loss_mae_pp"] = float(np.mean(np.abs(np.asarray(loss_pred) - loss)))
+    return out
+
+
+def tyre_table(named: dict[str, dict[str, Any]]) -> str:
+    """Side-by-side text table of :func:`tyre_scores` results."""
+    rows = [("false alarms (healthy)", lambda s: _pct(s["false_alarm_rate"]))]
+    for b in ("10-20", "20-30", "30+"):
+        rows.append(
+            (
+                f"one tyre {b} %: det / tyre",
+                lambda s, b=b: (
+                    f"{_pct(s['one_tyre'][b]['detected'])} / {_pct(s['one_tyre'][b]['right_tyre'])}"
+                ),
+            )
+        )
+    rows += [
+        ("2-4 low: exact set", lambda s: _pct(s["multi_exact_set"])),
+        ("all four >= 20 %: detected", lambda s: _pct(s["diffuse_detected"])),
+        ("per-tyre loss MAE (pp)", lambda s: _num(s.get("loss_mae_pp"))),
+    ]
+    lines = [f"{'':28s}" + "".join(f"{name:>22s}" for name in named)]
+    for label, cell in rows:
+        lines.append(f"{label:28s}" + "".join(f"{cell(s):>22s}" for s in named.values()))
+    return "\n".join(lines)

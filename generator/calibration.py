@@ -1,0 +1,383 @@
+"""Calibrated episodes: a car's healthy reference drives, then its test drives.
+
+An indirect TPMS is reset by the driver with the tyres at their placard pressure
+and learns the car from the drives that follow; later drives are judged against
+what it learnt (``shared/reference/facts.md``, "Indirect TPMS"). A calibrated
+episode is that: one car of the wide fleet (:mod:`generator.fleet`), its K
+healthy *reference drives* at the reset state (other speeds, roads and payloads),
+then test drives of the same car, its sensors included, in which any of the 15
+combinations of its tyres may have lost pressure against the reset, and all four
+may have moved together by a few percent with temperature (no fault).
+
+Every car is a function of the master seed and its index alone
+(``SeedSequence(seed, spawn_key=(car,))``), so a dataset's contents do not depend
+on the number of workers; each car's reference features are computed once and
+shared by its test drives.
+
+Dataset layout (``.npz``; the keys of :mod:`generator.dataset` where they apply):
+
+====================  ====================  ===========================================
+key                   shape, dtype          meaning
+====================  ====================  ===========================================
+features              (N, F) float64        the test drive's SSI feature vector
+ref_features          (N, K, F) float64     its car's K reference drives' vectors
+tyre_loss_pct         (N, 4) float64        each tyre's pressure loss against the
+                                            reset (%, negative when above)
+low                   (N, 4) int64          1 where that loss is at least
+                                            :data:`LOW_PCT`
+label, wheel          (N,) int64, str       the most deflated low tyre (0 / "none"
+                                            when none is low), as in the 5-class view
+deflation_pct         (N,) float64          its loss against the reset (%), 0 if none
+car_index             (N,) int64            the car within this dataset
+vehicle_class         (N,) str              its class (:data:`~generator.fleet.VEHICLE_CLASSES`)
+speed_kmh, payload_kg (N,) float64          the test drive's
+road_class            (N,) str              ISO 8608 class of the test drive
+meta                  () str                JSON: as :mod:`generator.dataset`, with
+                                            ``"calibrated": true``
+====================  ====================  ===========================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from common.workers import prepare_worker
+from features.vector import SCHEMA, extract_features
+from generator.dataset import Dataset, code_fingerprint, load, save
+from generator.env import ACC_BOUND, check_feature_window
+from generator.fleet import VEHICLE_CLASSES, draw_car
+from generator.params import CORNERS, ParameterError, VehicleParams
+from generator.road import ISO8608_GD_N0_M3, RoadSpec
+from generator.scenario import FAULT_CLASSES, with_payload
+from generator.simulate import SensorSpec, simulate_drives
+
+LOW_PCT = 10.0
+"""A tyre is low from this pressure loss against the reset on (%)."""
+
+
+CARS_PER_SHARD = 8
+"""Cars simulated by one worker task."""
+
+
+@dataclass(frozen=True)
+class FleetRanges:
+    """What varies between the cars of a fleet and between the drives of one car.
+
+    Parameters
+    ----------
+    classes : tuple of str
+        Vehicle classes, drawn with equal probability.
+    tolerance_pct : float
+        Per-corner production tolerance of springs and dampers (%, part of the car).
+    speed_kmh : (float, float)
+        Speed of every drive (km/h).
+    road_classes : tuple of str
+        ISO 8608 classes of the drives.
+    payload_kg : (float, float)
+        Payload of every drive, reference and test alike (kg): it changes between them.
+    reset_scatter_pct : float
+        The tyres at the reset lie within +- this of placard pressure (%).
+    temperature_pct : float
+        Between reset and test all four tyres move together within +- this (%).
+    tyre_scatter_pct : float
+        ... and each tyre on its own within +- this (%).
+    low_count_shares : 5-tuple of float
+        Probabilities of 0, 1, 2, 3 and 4 leaking tyres in a test drive (-).
+    deflation_pct : (float, float)
+        Loss of a leaking tyre against the reset (%); the four tyres of a diffuse
+        loss share one draw, each within +- 2 % of it.
+    noise : (float, float)
+        Sensor noise of each drive, standard deviation / channel RMS (-).
+    gain_error_pct : float
+        Each sensor's gain error, +- this (%), fixed per car (the same sensors).
+    sensor_highpass_hz : float
+        Corner of the sensors' AC coupling (Hz; 0: flat to DC).
+    """
+
+    classes: tuple[str, ...] = tuple(VEHICLE_CLASSES)
+    tolerance_pct: float = 10.0
+    speed_kmh: tuple[float, float] = (20.0, 120.0)
+    road_classes: tuple[str, ...] = ("A", "B", "C", "D")
+    payload_kg: tuple[float, float] = (0.0, 400.0)
+    reset_scatter_pct: float = 2.0
+    temperature_pct: float = 3.0
+    tyre_scatter_pct: float = 1.0
+    low_count_shares: tuple[float, ...] = (0.3, 0.4, 0.1, 0.05, 0.15)
+    deflation_pct: tuple[float, float] = (10.0, 50.0)
+    noise: tuple[float, float] = (0.005, 0.03)
+    gain_error_pct: float = 3.0
+    sensor_highpass_hz: float = 0.0
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.classes if c not in VEHICLE_CLASSES]
+        if unknown or not self.classes:
+            raise ParameterError(
+                f"classes must be among {', '.join(VEHICLE_CLASSES)}, got {self.classes}"
+            )
+        bad = [c for c in self.road_classes if str(c).upper() not in ISO8608_GD_N0_M3]
+        if bad or not self.road_classes:
+            raise ParameterError(f"road_classes must be ISO 8608 classes A-H, got {bad}")
+        for name in ("speed_kmh", "payload_kg", "deflation_pct", "noise"):
+            lo, hi = getattr(self, name)
+            if not 0 <= lo <= hi:
+                raise ParameterError(f"{name} must satisfy 0 <= low <= high, got {(lo, hi)}")
+        shares = np.asarray(self.low_count_shares, dtype=float)
+        if shares.shape != (5,) or (shares < 0).any() or not np.isclose(shares.sum(), 1.0):
+            raise ParameterError(
+                "low_count_shares must be 5 probabilities summing to 1, got "
+                f"{self.low_count_shares}"
+            )
+        if not (self.speed_kmh[0] > 0 and self.deflation_pct[1] < 90):
+            raise ParameterError("speed_kmh must be positive and deflation_pct below 90 %")
+
+
+@dataclass(frozen=True)
+class CalibratedConfig:
+    """Everything that defines a calibrated dataset's contents.
+
+    Parameters
+    ----------
+    episodes : int
+        Test drives (rows); ``ceil(episodes / tests_per_car)`` cars.
+    seed : int
+        Master seed.
+    reference_drives : int
+        Healthy reference drives per car (K).
+    tests_per_car : int
+        Test drives per car (the last car may have fewer).
+    duration_s, fs_hz : float
+        Window of every drive (s) and sample rate (Hz).
+    ranges : FleetRanges
+        The fleet's randomisation.
+    """
+
+    episodes: int
+    seed: int
+    reference_drives: int = 3
+    tests_per_car: int = 4
+    duration_s: float = 60.0
+    fs_hz: float = 200.0
+    ranges: FleetRanges = field(default_factory=FleetRanges)
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "reference_drives", "tests_per_car"):
+            if getattr(self, name) < 1:
+                raise ParameterError(f"{name} must be at least 1, got {getattr(self, name)}")
+        check_feature_window(self.duration_s, self.fs_hz)
+        SensorSpec(fs_hz=self.fs_hz, highpass_hz=self.ranges.sensor_highpass_hz)
+
+    @property
+    def cars(self) -> int:
+        """Number of cars (-)."""
+        return -(-self.episodes // self.tests_per_car)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON view."""
+        return {**dataclasses.asdict(self), "calibrated": True}
+
+
+@dataclass(frozen=True)
+class Drive:
+    """What one drive of a car varies: its tyres, load, road and sensor noise."""
+
+    tyre_deflation_pct: tuple[float, ...]
+    """Loss of each tyre against placard pressure (%)."""
+    payload_kg: float
+    speed_kmh: float
+    road_class: str
+    noise: float
+
+
+def _drive(rng: np.random.Generator, r: FleetRanges, tyres: tuple[float, ...]) -> Drive:
+    return Drive(
+        tyre_deflation_pct=tyres,
+        payload_kg=float(rng.uniform(*r.payload_kg)),
+        speed_kmh=float(rng.uniform(*r.speed_kmh)),
+        road_class=str(r.road_classes[int(rng.integers(len(r.road_classes)))]).upper(),
+        noise=float(rng.uniform(*r.noise)),
+    )
+
+
+def draw_test_losses(rng: np.random.Generator, r: FleetRanges) -> np.ndarray:
+    """Each tyre's loss against the reset in one test drive (%, shape (4,)).
+
+    0-4 tyres leak (``r.low_count_shares``); on top of every tyre's loss lie a
+    common temperature shift and its own scatter.
+    """
+    count = int(rng.choice(5, p=np.asarray(r.low_count_shares) / sum(r.low_count_shares)))
+    leak = np.zeros(4)
+    if count == 4:
+        leak[:] = rng.uniform(*r.deflation_pct) + rng.uniform(-2.0, 2.0, 4)
+    elif count:
+        leak[rng.choice(4, size=count, replace=False)] = rng.uniform(*r.deflation_pct, count)
+    common = rng.uniform(-r.temperature_pct, r.temperature_pct)
+    own = rng.uniform(-r.tyre_scatter_pct, r.tyre_scatter_pct, 4)
+    kept = (1 - leak / 100) * (1 - common / 100) * (1 - own / 100)
+    return 100 * (1 - kept)
+
+
+def _acc(
+    car: VehicleParams,
+    drive: Drive,
+    gain: tuple[float, ...],
+    config: CalibratedConfig,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Body accelerations of one drive (float32, m/s^2, as the environments give them)."""
+    params = with_payload(car.replace(deflation_pct=drive.tyre_deflation_pct), drive.payload_kg)
+    sensors = SensorSpec(
+        fs_hz=config.fs_hz,
+        noise=drive.noise,
+        gain=gain,
+        highpass_hz=config.ranges.sensor_highpass_hz,
+    )
+    road = RoadSpec(road_class=drive.road_class, speed_kmh=drive.speed_kmh)
+    acc = simulate_drives(
+        params, 1, road=road, sensors=sensors, duration_s=config.duration_s, seed=rng
+    )[0].acc
+    return np.clip(acc, -ACC_BOUND, ACC_BOUND).astype(np.float32)
+
+
+def _features(acc: np.ndarray, fs_hz: float) -> np.ndarray:
+    return extract_features(acc.astype(np.float64), fs_hz)
+
+
+def run_cars(config: CalibratedConfig, start: int, stop: int) -> dict[str, np.ndarray]:
+    """Simulate and analyse cars ``start .. stop - 1``: their test rows, keyed as in the file."""
+    r = config.ranges
+    rows: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "features",
+            "ref_features",
+            "tyre_loss_pct",
+            "car_index",
+            "vehicle_class",
+            "speed_kmh",
+            "payload_kg",
+            "road_class",
+        )
+    }
+    for car_index in range(start, stop):
+        rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(car_index,)))
+        vehicle_class = str(r.classes[int(rng.integers(len(r.classes)))])
+        car = draw_car(rng, vehicle_class, r.tolerance_pct)
+        gain = tuple(
+            float(g) for g in rng.uniform(1 - r.gain_error_pct / 100, 1 + r.gain_error_pct / 100, 4)
+        )
+        reset = rng.uniform(-r.reset_scatter_pct, r.reset_scatter_pct, 4)
+        refs = np.array(
+            [
+                _features(_acc(car, _drive(rng, r, tuple(reset)), gain, config, rng), config.fs_hz)
+                for _ in range(config.reference_drives)
+            ]
+        )
+        tests = min(config.tests_per_car, config.episodes - car_index * config.tests_per_car)
+        for _ in range(tests):
+            loss = draw_test_losses(rng, r)
+            kept = (1 - reset / 100) * (1 - loss / 100)  # pressures against placard
+            drive = _drive(rng, r, tuple(float(v) for v in 100 * (1 - kept)))
+            rows["features"].append(_features(_acc(car, drive, gain, config, rng), config.fs_hz))
+            rows["ref_features"].append(refs)
+            rows["tyre_loss_pct"].append(loss)
+            rows["car_index"].append(car_index)
+            rows["vehicle_class"].append(vehicle_class)
+            rows["speed_kmh"].append(drive.speed_kmh)
+            rows["payload_kg"].append(drive.payload_kg)
+            rows["road_class"].append(drive.road_class)
+    out = {k: np.asarray(v) for k, v in rows.items()}
+    out["car_index"] = out["car_index"].astype(np.int64)
+    return out
+
+
+def labels(tyre_loss_pct: np.ndarray) -> dict[str, np.ndarray]:
+    """``low``, ``label``, ``wheel`` and ``deflation_pct`` of tyre losses (N, 4) (%)."""
+    loss = np.asarray(tyre_loss_pct, dtype=np.float64)
+    low = loss >= LOW_PCT
+    worst = np.argmax(np.where(low, loss, -np.inf), axis=1)
+    any_low = low.any(axis=1)
+    label = np.where(any_low, worst + 1, 0).astype(np.int64)
+    return {
+        "low": low.astype(np.int64),
+        "label": label,
+        "wheel": np.array([FAULT_CLASSES[k] for k in label]),
+        "deflation_pct": np.where(any_low, loss[np.arange(len(loss)), worst], 0.0),
+    }
+
+
+def generate_calibrated(
+    config: CalibratedConfig,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Make a calibrated dataset's arrays (module docstring), cars in index order.
+
+    ``progress`` is called with the number of test drives of each finished shard.
+    """
+    if workers < 1:
+        raise ParameterError(f"workers must be at least 1, got {workers}")
+    shards = [
+        (a, min(a + CARS_PER_SHARD, config.cars)) for a in range(0, config.cars, CARS_PER_SHARD)
+    ]
+    parts: dict[int, dict[str, np.ndarray]] = {}
+
+    def done(a: int, arrays: dict[str, np.ndarray]) -> None:
+        parts[a] = arrays
+        if progress:
+            progress(len(arrays["car_index"]))
+
+    if workers == 1:
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1, user_api="blas"):
+            for a, b in shards:
+                done(a, run_cars(config, a, b))
+    else:
+        with ProcessPoolExecutor(max_workers=workers, initializer=prepare_worker) as pool:
+            futures = {pool.submit(run_cars, config, a, b): a for a, b in shards}
+            for future in as_completed(futures):
+                done(futures[future], future.result())
+    ordered = [parts[a] for a in sorted(parts)]
+    arrays = {name: np.concatenate([p[name] for p in ordered]) for name in ordered[0]}
+    arrays.update(labels(arrays["tyre_loss_pct"]))
+    from generator import __version__
+
+    meta = {
+        "generator_version": __version__,
+        "code_fingerprint": code_fingerprint(),
+        "config": config.to_dict(),
+        "seed": config.seed,
+        "feature_schema": SCHEMA.to_dict(),
+        "classes": list(FAULT_CLASSES),
+        "corners": list(CORNERS),
+    }
+    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    return arrays
+
+
+def cached_calibrated(
+    config: CalibratedConfig, cache_dir: str | os.PathLike[str], name: str, workers: int = 1
+) -> Dataset:
+    """Load the calibrated dataset of ``config`` from ``cache_dir``, or make and cache it."""
+    text = json.dumps(
+        {"config": config.to_dict(), "code": code_fingerprint(), "schema": SCHEMA.version},
+        sort_keys=True,
+    )
+    key = hashlib.sha256(text.encode()).hexdigest()[:10]
+    path = Path(cache_dir) / f"{name}-seed{config.seed}-n{config.episodes}-cal-{key}.npz"
+    if not path.is_file():
+        from tqdm import tqdm
+
+        with tqdm(total=config.episodes, desc=f"{name} drives", unit="test drive") as bar:
+            save(generate_calibrated(config, workers=workers, progress=bar.update), path)
+    return load(path)
