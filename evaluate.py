@@ -2,6 +2,9 @@
 
     python evaluate.py --model runs/default/model.pt [--data data/test.npz] [--report DIR] [--json]
     python evaluate.py --model runs/default/model.pt --csv drive1.csv [drive2.csv ...] [--json]
+    python evaluate.py --model runs/default/model.pt --reference r1.csv r2.csv r3.csv \
+        --csv test.csv [--save-profile car.json] [--json]
+    python evaluate.py --model runs/default/model.pt --profile car.json --csv test.csv
 
 Dataset mode scores both models on a test split neither has seen. With no
 ``--data`` it scores three default splits, generated once and cached: the
@@ -13,7 +16,11 @@ predicted vs true deflation) to ``--report`` (default: ``report/`` beside the
 model).
 
 CSV mode runs the model (or, with ``--baseline``, the baseline) on recordings in
-the project's format and prints one line per file, or JSON with ``--json``.
+the project's format and prints one line per file, or JSON with ``--json``. With
+the car's healthy reference drives (``--reference``, or a profile made from them
+with ``--save-profile`` and read back with ``--profile``) each tyre is judged
+against the car's own reset by the calibrated model (``calibrated.pt`` beside the
+model); without them the verdict is against the training fleet, and says so.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from common.cli import (
     ArgumentParser,
     UsageError,
     corner_hz,
+    output_file,
     output_folder,
     parse_corner_values,
     run_main,
@@ -46,10 +54,12 @@ from features.recording import CHANNELS
 from features.vector import SCHEMA
 from generator.dataset import code_fingerprint, load
 from models.baseline import ThresholdBaseline
+from models.calibrated import load_calibrated
 from models.checkpoint import load_checkpoint
 from models.config import CACHE_DIR, TrainedSetup
-from models.diagnosis import diagnose_files
+from models.diagnosis import build_profile, diagnose_files
 from models.metrics import table
+from models.profile import CarProfile, model_fingerprint
 from models.scorecard import (
     METRICS,
     REPORT_FILES,
@@ -62,6 +72,8 @@ from models.scorecard import (
 
 TEST_EPISODES = 1000
 """Drives of the default in-distribution test split."""
+CALIBRATED = "calibrated.pt"
+"""The calibrated model's file, beside ``--model``."""
 PROG = "evaluate.py"
 ERRORS = (ProjectError, OSError, ValueError)  # user-input errors: one line each
 
@@ -106,6 +118,10 @@ def print_diagnoses(results: list[dict[str, Any]], modes: bool) -> None:
             f"{r['file']}: {r['wheel']}, deflation {r['deflation_pct']:.1f} %, "
             f"confidence {confidence:.2f} over {r['windows']} window(s){flag}"
         )
+        if r["calibrated"]:
+            losses = " ".join(f"{c} {v:+.1f}" for c, v in r["deflations_pct"].items())
+            low = ", ".join(r["low_tyres"]) or "none"
+            print(f"  low tyres: {low}; losses against the reset (%): {losses}")
         for w in r["warnings"]:
             print(f"  warning: {w}")
         if modes:
@@ -144,6 +160,16 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
     return 0
 
 
+def read_options(args: argparse.Namespace) -> dict[str, Any]:
+    """How ``--csv`` and ``--reference`` files are read."""
+    return {
+        "fs_hz": args.fs,
+        "units": args.units,
+        "scale": args.scale_factors,
+        "sensor_highpass_hz": args.sensor_highpass_hz,
+    }
+
+
 def diagnose_csv(args: argparse.Namespace, model: Any) -> int:
     if other_code(TrainedSetup.from_config(model.config_).code_fingerprint, code_fingerprint()):
         warn(
@@ -151,22 +177,45 @@ def diagnose_csv(args: argparse.Namespace, model: Any) -> int:
             "trained on features of other generator/features code than this version's: "
             "retrain for verdicts you can rely on",
         )
+    calibrated, profile = (
+        car_profile(args, model) if args.reference or args.profile else (None, None)
+    )
+    if not args.csv:
+        return 0
     baseline_path = Path(args.model).parent / "baseline.json"
     predictor = ThresholdBaseline.load(baseline_path) if args.baseline else model
     results = diagnose_files(
-        args.csv,
-        predictor,
-        model,
-        fs_hz=args.fs,
-        units=args.units,
-        scale=args.scale_factors,
-        sensor_highpass_hz=args.sensor_highpass_hz,
+        args.csv, predictor, model, calibrated=calibrated, profile=profile, **read_options(args)
     )
     if args.json:
         print(json.dumps(results, indent=2))
     else:
         print_diagnoses(results, args.modes)
     return 1 if any(r["error"] for r in results) else 0
+
+
+def car_profile(args: argparse.Namespace, model: Any) -> tuple[Any, CarProfile]:
+    """The calibrated model beside ``--model`` and the car's profile, from ``--profile``
+    or learnt from ``--reference`` (and written to ``--save-profile``)."""
+    path = Path(args.model).parent / CALIBRATED
+    if not path.is_file():
+        raise UsageError(
+            f"{path}: no calibrated model beside --model; train.py writes one unless "
+            "--calibrated-cars 0"
+        )
+    calibrated = load_calibrated(path)
+    fingerprint = model_fingerprint(path)
+    if args.profile:
+        return calibrated, CarProfile.load(args.profile, fingerprint)
+    profile, notes = build_profile(
+        args.reference, model, calibrated, fingerprint, **read_options(args)
+    )
+    for note in notes:
+        warn("references", note)
+    if args.save_profile:
+        profile.save(args.save_profile)
+        print(f"wrote {args.save_profile}", file=sys.stderr)
+    return calibrated, profile
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -188,6 +237,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="CSV mode: " + SENSOR_HIGHPASS_HELP + CORRECTED,
     )
     parser.add_argument(
+        "--reference",
+        nargs="+",
+        help="healthy reference drives of the car (CSV, at least 2 minutes in all): "
+        "diagnose --csv against them",
+    )
+    parser.add_argument("--profile", help="a car profile (--save-profile) instead of --reference")
+    parser.add_argument("--save-profile", help="write the car's profile (JSON) from --reference")
+    parser.add_argument(
         "--episodes", type=whole_number(1), default=TEST_EPISODES, help="default test split size"
     )
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
@@ -195,13 +252,27 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.csv and args.data:
         raise UsageError("give either --data or --csv, not both")
+    if args.reference and args.profile:
+        raise UsageError("give either --reference or --profile, not both")
+    if args.save_profile and not args.reference:
+        raise UsageError("--save-profile needs --reference: the drives the profile is made of")
+    if (args.reference or args.profile) and args.data:
+        raise UsageError("--reference and --profile go with --csv, not with --data")
+    if args.reference and not (args.csv or args.save_profile):
+        raise UsageError("--reference needs --csv (files to diagnose) or --save-profile")
+    if args.profile and not args.csv:
+        raise UsageError("--profile needs --csv: the files to diagnose against it")
+    if (args.reference or args.profile) and args.baseline:
+        raise UsageError("--baseline is the uncalibrated baseline: not with --reference/--profile")
+    if args.save_profile:
+        output_file(args.save_profile, "--save-profile")
     if args.fs is not None and not 0 < args.fs < np.inf:
         raise UsageError(f"--fs must be a positive number of Hz, got {args.fs:g}")
     args.scale_factors = parse_corner_values([args.scale], "--scale") if args.scale else {}
     for name, factor in args.scale_factors.items():
         if not (np.isfinite(factor) and factor != 0):
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
-    if not args.csv:
+    if not (args.csv or args.save_profile):
         csv_only = {
             "--units": args.units != "m/s2",
             "--fs": args.fs is not None,
@@ -225,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     keep_freed_memory()  # this process makes the datasets with --workers 1
     model = load_checkpoint(args.model)
-    if args.csv:
+    if args.csv or args.save_profile:
         return diagnose_csv(args, model)
     baseline = ThresholdBaseline.load(Path(args.model).parent / "baseline.json")
     return evaluate_datasets(args, model, baseline)

@@ -6,6 +6,8 @@ import json
 import sys
 from collections.abc import Sequence
 
+import numpy as np
+
 from common.cli import (
     SENSOR_HIGHPASS_HELP,
     ArgumentParser,
@@ -20,9 +22,10 @@ from common.errors import ProjectError
 from features.recording import Recording, write_recording
 from generator import presets
 from generator.dataset import STORES, DatasetConfig, generate, save
+from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.modal import modal_analysis
 from generator.params import VehicleParams
-from generator.scenario import ScenarioRanges
+from generator.scenario import ScenarioRanges, with_payload
 from generator.simulate import simulate_drive
 
 PROG = "python -m generator"
@@ -60,6 +63,15 @@ def _parser() -> ArgumentParser:
         default=0.0,
         help=SENSOR_HIGHPASS_HELP,
     )
+    sim.add_argument(
+        "--vehicle-class",
+        choices=sorted(VEHICLE_CLASSES),
+        help="drive a car of this class of the wide fleet instead of --preset",
+    )
+    sim.add_argument(
+        "--car-seed", type=whole_number(0), default=0, help="which car of --vehicle-class"
+    )
+    sim.add_argument("--payload-kg", type=float, default=0.0, help="payload on the seats (kg)")
     sim.add_argument("--seed", type=whole_number(0), default=0)
     sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
 
@@ -94,9 +106,15 @@ def _parser() -> ArgumentParser:
 
 
 def _vehicle(args) -> VehicleParams:
-    return presets.preset(args.preset).with_deflation(
-        parse_corner_values(args.deflate, "--deflate")
-    )
+    if getattr(args, "vehicle_class", None):
+        base = draw_car(np.random.default_rng(args.car_seed), args.vehicle_class)
+    else:
+        base = presets.preset(args.preset)
+    if getattr(args, "payload_kg", 0.0):
+        if not 0 <= args.payload_kg < 2000:
+            raise UsageError(f"--payload-kg must lie in [0, 2000) kg, got {args.payload_kg:g}")
+        base = with_payload(base, args.payload_kg)
+    return base.with_deflation(parse_corner_values(args.deflate, "--deflate"))
 
 
 def _modes(args) -> int:

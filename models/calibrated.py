@@ -85,12 +85,14 @@ class _Net(nn.Module):
 class CalibratedTyreModel(BaseEstimator):
     """Each tyre low or not, and its loss against the reset, from test and reference drives.
 
-    Inputs to the network, per drive: the test drive's deviation from its car's
-    reference mean in units of the fleet's typical within-car reference scatter
-    (:attr:`scatter_`), the reference mean and the test drive itself, both
-    standardised over the training fleet; NaN (a mode not found) becomes 0 with
-    the ``found`` masks kept. Outputs: 4 low-tyre logits (binary cross-entropy)
-    and 4 losses (Huber, in units of 10 %), every tyre's, healthy ones included.
+    The network sees only the test drive's deviation from its car's reference mean,
+    in units of the fleet's typical within-car reference scatter (:attr:`scatter_`),
+    NaN (a mode found in one but not the other) as 0: nothing of the car itself, so
+    that what it learns carries over to cars it never saw. (On 1,000 training cars,
+    adding the reference mean and the test drive, standardised over the fleet, found
+    fewer 10-20 % losses at 1 % false alarms: ``docs/models.md``.) Outputs: 4 low-tyre
+    logits (binary cross-entropy) and 4 losses (Huber, in units of 10 %), every tyre's,
+    healthy ones included.
 
     Parameters
     ----------
@@ -113,9 +115,9 @@ class CalibratedTyreModel(BaseEstimator):
 
     def __init__(
         self,
-        width: int = 128,
+        width: int = 256,
         depth: int = 3,
-        dropout: float = 0.2,
+        dropout: float = 0.3,
         lr: float = 1e-3,
         weight_decay: float = 1e-3,
         batch_size: int = 128,
@@ -141,23 +143,20 @@ class CalibratedTyreModel(BaseEstimator):
 
     # -- inputs ------------------------------------------------------------------------------
     def _inputs(self, X: np.ndarray, R: np.ndarray) -> torch.Tensor:
-        x = np.asarray(X, dtype=np.float64)
         mean, _ = reference_stats(R)
-        deviation = _nan_to_zero((x - mean) / self.scatter_)
-        ref = _nan_to_zero((mean - self.center_) / self.spread_)
-        test = _nan_to_zero((x - self.center_) / self.spread_)
-        stacked = np.concatenate([deviation, ref, test], axis=1).clip(-50, 50)
-        return torch.as_tensor(stacked, dtype=torch.float32)
+        deviation = _nan_to_zero((np.asarray(X, dtype=np.float64) - mean) / self.scatter_)
+        return torch.as_tensor(deviation.clip(-50, 50), dtype=torch.float32)
 
-    def _standardise(self, X: np.ndarray, R: np.ndarray) -> None:
-        x = np.asarray(X, dtype=np.float64)
-        self.center_ = np.nan_to_num(np.nanmean(x, axis=0))
-        spread = np.nan_to_num(np.nanstd(x, axis=0))
-        self.spread_ = np.where(spread > 0, spread, 1.0)
+    def _fit_scatter(self, X: np.ndarray, R: np.ndarray) -> None:
+        """:attr:`scatter_`: the median over the training cars of each feature's
+        scatter between a car's reference drives; where none has any (a mode always
+        found), the fleet's scatter of the test drives, or 1."""
         _, std = reference_stats(R)
-        scatter = np.nan_to_num(np.nanmedian(np.where(std > 0, std, np.nan), axis=0))
-        # A feature with no within-car scatter (a mask always found) gets the fleet's.
-        self.scatter_ = np.where(scatter > 0, scatter, self.spread_)
+        with warnings.catch_warnings():  # a feature no car scatters in: NaN, replaced below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            scatter = np.nan_to_num(np.nanmedian(np.where(std > 0, std, np.nan), axis=0))
+            spread = np.nan_to_num(np.nanstd(np.asarray(X, dtype=np.float64), axis=0))
+        self.scatter_ = np.where(scatter > 0, scatter, np.where(spread > 0, spread, 1.0))
 
     # -- fit ---------------------------------------------------------------------------------
     def fit(
@@ -174,7 +173,7 @@ class CalibratedTyreModel(BaseEstimator):
         tyre's loss against the reset ``loss_pct`` (N, 4, %); early-stop on the
         validation drives, whose healthy ones then set the alarm threshold."""
         gen = torch.Generator().manual_seed(self.seed)
-        self._standardise(X, R)
+        self._fit_scatter(X, R)
         self.schema_ = SCHEMA
         self.n_features_in_ = np.asarray(X).shape[1]
         xt, xv = self._inputs(X, R), self._inputs(X_val, R_val)
@@ -305,7 +304,7 @@ class CalibratedBaseline(BaseEstimator):
         # Robust (a mislabelled mode is an outlier), and corrected for the references'
         # own mean, which takes 1/K of the scatter out of their deviations from it.
         mad = 1.4826 * float(np.median(np.abs(ratio - np.median(ratio))))
-        self.scatter_ = mad * np.sqrt(r.shape[1] / max(r.shape[1] - 1, 1))
+        self.scatter_ = float(mad * np.sqrt(r.shape[1] / max(r.shape[1] - 1, 1)))
         drops = self._drops(X, R)
         loss = np.asarray(loss_pct, dtype=np.float64)
         low = (loss >= LOW_PCT) & np.isfinite(drops)
@@ -336,7 +335,7 @@ class CalibratedBaseline(BaseEstimator):
         return five_class(self.predict_low(X, R), self.predict_loss(X, R))
 
 
-_ARRAYS = ("center_", "spread_", "scatter_")
+_ARRAYS = ("scatter_",)
 _BASELINE = ("scatter_", "slope_", "threshold_", "false_alarm_budget")
 
 
@@ -348,7 +347,7 @@ def save_calibrated(
 ) -> None:
     """Write a fitted :class:`CalibratedTyreModel`, and the :class:`CalibratedBaseline`
     fitted beside it, atomically (weights-only loadable)."""
-    fitted = None if baseline is None else {k: getattr(baseline, k) for k in _BASELINE}
+    fitted = None if baseline is None else {k: float(getattr(baseline, k)) for k in _BASELINE}
     payload = {
         "format": FORMAT,
         "state_dict": {k: v.detach().cpu() for k, v in model.net_.state_dict().items()},
@@ -383,7 +382,7 @@ def load_calibrated(
             setattr(model, k, payload["arrays"][k].numpy().astype(np.float64))
         model.schema_ = stored
         model.n_features_in_ = len(stored.names)
-        model.net_ = _Net(3 * len(stored.names), model.width, model.depth, model.dropout)
+        model.net_ = _Net(len(stored.names), model.width, model.depth, model.dropout)
         model.net_.load_state_dict(payload["state_dict"])
         model.net_.eval()
         model.threshold_ = float(payload["threshold"])

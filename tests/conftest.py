@@ -69,3 +69,29 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) 
 def cli():
     """A command line run in this process (:func:`run_in_process`)."""
     return run_in_process
+
+
+REDUCED = (
+    *("--train-episodes", "1500", "--val-episodes", "300", "--calibration-episodes", "500"),
+    *("--calibrated-cars", "800", "--calibrated-val-cars", "100"),
+    *("--calibrated-healthy-cars", "80"),
+)
+"""train.py's options for the tests' shared run: about a fifth of the default drives."""
+
+
+@pytest.fixture(scope="session")
+def reduced_run(tmp_path_factory):
+    """``train.py`` on :data:`REDUCED`, as a real process; the run's folder (model.pt,
+    baseline.json, calibrated.pt). Shared by every test that needs a trained model."""
+    folder = tmp_path_factory.mktemp("reduced")
+    trained = run_cli(
+        "train.py",
+        *REDUCED,
+        "--out-dir",
+        str(folder / "runs"),
+        "--cache-dir",
+        str(folder / "cache"),
+        timeout=900,
+    )
+    assert trained.returncode == 0, trained.stderr[-2000:]
+    return folder / "runs" / "default"
