@@ -21,6 +21,7 @@ from common.cli import (
 from common.errors import ProjectError
 from features.recording import Recording, write_recording
 from generator import presets
+from generator.calibration import CalibratedConfig, FleetRanges, generate_calibrated
 from generator.dataset import STORES, DatasetConfig, generate, save
 from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.modal import modal_analysis
@@ -100,6 +101,25 @@ def _parser() -> ArgumentParser:
         default=0.0,
         help=SENSOR_HIGHPASS_HELP,
     )
+    data.add_argument(
+        "--reference-drives",
+        type=whole_number(0),
+        default=0,
+        metavar="K",
+        help="calibrated episodes: cars of the wide fleet, each with K healthy reference "
+        "drives and --tests-per-car test drives of 0-4 low tyres (0: the classic episodes)",
+    )
+    data.add_argument(
+        "--tests-per-car",
+        type=whole_number(1),
+        default=4,
+        help="with --reference-drives: test drives per car (its references computed once)",
+    )
+    data.add_argument(
+        "--vehicle-classes",
+        default=",".join(VEHICLE_CLASSES),
+        help="with --reference-drives: comma-separated classes of the fleet",
+    )
     data.add_argument("--backend", choices=("local", "dask"), default="local")
     data.add_argument("--scheduler", help="address of a running Dask scheduler")
     return parser
@@ -156,6 +176,37 @@ def _simulate(args) -> int:
     return 0
 
 
+def _calibrated_dataset(args) -> int:
+    from tqdm import tqdm
+
+    if args.backend != "local" or args.store != "features" or args.car_ids:
+        raise UsageError(
+            "--reference-drives makes feature datasets of the wide fleet on local workers: "
+            "not with --backend dask, --store or --car-ids"
+        )
+    classes = tuple(c.strip() for c in args.vehicle_classes.split(",") if c.strip())
+    config = CalibratedConfig(
+        episodes=args.episodes,
+        seed=args.seed,
+        reference_drives=args.reference_drives,
+        tests_per_car=args.tests_per_car,
+        duration_s=args.duration_s,
+        fs_hz=args.fs,
+        ranges=FleetRanges(classes=classes, sensor_highpass_hz=args.sensor_highpass_hz),
+    )
+    output_file(args.out, "--out")
+    bar = tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr, delay=1.0)
+    with bar:
+        arrays = generate_calibrated(config, workers=args.workers, progress=bar.update)
+    save(arrays, args.out)
+    print(
+        f"wrote {args.out}: {config.episodes} test episodes of {config.cars} cars, "
+        f"{config.reference_drives} reference drives each",
+        file=sys.stderr,
+    )
+    return 0
+
+
 def _dataset(args) -> int:
     from tqdm import tqdm
 
@@ -164,6 +215,8 @@ def _dataset(args) -> int:
     keep_freed_memory()  # this process does the work with --workers 1
 
     _check_sensor_corner(args)
+    if args.reference_drives:
+        return _calibrated_dataset(args)
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,

@@ -226,72 +226,92 @@ def draw_test_losses(rng: np.random.Generator, r: FleetRanges) -> np.ndarray:
     return 100 * (1 - kept)
 
 
-def _acc(
-    car: VehicleParams,
-    drive: Drive,
-    gain: tuple[float, ...],
-    config: CalibratedConfig,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Body accelerations of one drive (float32, m/s^2, as the environments give them)."""
-    params = with_payload(car.replace(deflation_pct=drive.tyre_deflation_pct), drive.payload_kg)
-    sensors = SensorSpec(
-        fs_hz=config.fs_hz,
-        noise=drive.noise,
-        gain=gain,
-        highpass_hz=config.ranges.sensor_highpass_hz,
-    )
-    road = RoadSpec(road_class=drive.road_class, speed_kmh=drive.speed_kmh)
-    acc = simulate_drives(
-        params, 1, road=road, sensors=sensors, duration_s=config.duration_s, seed=rng
-    )[0].acc
-    return np.clip(acc, -ACC_BOUND, ACC_BOUND).astype(np.float32)
+@dataclass(frozen=True)
+class CalibratedCar:
+    """One car of the fleet at its reset: what stays the same from drive to drive.
 
+    Attributes
+    ----------
+    vehicle_class : str
+    params : VehicleParams
+        The car, its tolerances included, tyres at placard pressure.
+    gain : 4-tuple of float
+        Its sensors' gains (-).
+    reset_pct : ndarray, shape (4,)
+        Each tyre's loss against placard at the reset (%).
+    """
 
-def _features(acc: np.ndarray, fs_hz: float) -> np.ndarray:
-    return extract_features(acc.astype(np.float64), fs_hz)
+    vehicle_class: str
+    params: VehicleParams
+    gain: tuple[float, ...]
+    reset_pct: np.ndarray
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, r: FleetRanges) -> CalibratedCar:
+        """A car of a class drawn from ``r.classes``, its sensors and its reset."""
+        vehicle_class = str(r.classes[int(rng.integers(len(r.classes)))])
+        params = draw_car(rng, vehicle_class, r.tolerance_pct)
+        spread = r.gain_error_pct / 100
+        gain = tuple(float(g) for g in rng.uniform(1 - spread, 1 + spread, 4))
+        reset = rng.uniform(-r.reset_scatter_pct, r.reset_scatter_pct, 4)
+        return cls(vehicle_class, params, gain, reset)
+
+    def acc(self, drive: Drive, config: CalibratedConfig, rng: np.random.Generator) -> np.ndarray:
+        """Body accelerations of one drive (float32, m/s^2, as the environments give them)."""
+        params = with_payload(
+            self.params.replace(deflation_pct=drive.tyre_deflation_pct), drive.payload_kg
+        )
+        sensors = SensorSpec(
+            fs_hz=config.fs_hz,
+            noise=drive.noise,
+            gain=self.gain,
+            highpass_hz=config.ranges.sensor_highpass_hz,
+        )
+        road = RoadSpec(road_class=drive.road_class, speed_kmh=drive.speed_kmh)
+        acc = simulate_drives(
+            params, 1, road=road, sensors=sensors, duration_s=config.duration_s, seed=rng
+        )[0].acc
+        return np.clip(acc, -ACC_BOUND, ACC_BOUND).astype(np.float32)
+
+    def features(
+        self, drive: Drive, config: CalibratedConfig, rng: np.random.Generator
+    ) -> np.ndarray:
+        """The SSI feature vector of one drive (of its float32 record, as datasets store it)."""
+        return extract_features(self.acc(drive, config, rng).astype(np.float64), config.fs_hz)
+
+    def references(self, config: CalibratedConfig, rng: np.random.Generator) -> np.ndarray:
+        """Feature vectors of ``config.reference_drives`` healthy drives at the reset (K, F)."""
+        return np.array(
+            [
+                self.features(_drive(rng, config.ranges, tuple(self.reset_pct)), config, rng)
+                for _ in range(config.reference_drives)
+            ]
+        )
+
+    def test_drive(self, loss_pct: np.ndarray, rng: np.random.Generator, r: FleetRanges) -> Drive:
+        """A drive with each tyre ``loss_pct`` below its reset pressure (%)."""
+        kept = (1 - self.reset_pct / 100) * (1 - np.asarray(loss_pct) / 100)  # against placard
+        return _drive(rng, r, tuple(float(v) for v in 100 * (1 - kept)))
 
 
 def run_cars(config: CalibratedConfig, start: int, stop: int) -> dict[str, np.ndarray]:
     """Simulate and analyse cars ``start .. stop - 1``: their test rows, keyed as in the file."""
     r = config.ranges
-    rows: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "features",
-            "ref_features",
-            "tyre_loss_pct",
-            "car_index",
-            "vehicle_class",
-            "speed_kmh",
-            "payload_kg",
-            "road_class",
-        )
-    }
+    names = ("features", "ref_features", "tyre_loss_pct", "car_index", "vehicle_class")
+    rows: dict[str, list[Any]] = {k: [] for k in (*names, "speed_kmh", "payload_kg", "road_class")}
     for car_index in range(start, stop):
         rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(car_index,)))
-        vehicle_class = str(r.classes[int(rng.integers(len(r.classes)))])
-        car = draw_car(rng, vehicle_class, r.tolerance_pct)
-        gain = tuple(
-            float(g) for g in rng.uniform(1 - r.gain_error_pct / 100, 1 + r.gain_error_pct / 100, 4)
-        )
-        reset = rng.uniform(-r.reset_scatter_pct, r.reset_scatter_pct, 4)
-        refs = np.array(
-            [
-                _features(_acc(car, _drive(rng, r, tuple(reset)), gain, config, rng), config.fs_hz)
-                for _ in range(config.reference_drives)
-            ]
-        )
+        car = CalibratedCar.draw(rng, r)
+        refs = car.references(config, rng)
         tests = min(config.tests_per_car, config.episodes - car_index * config.tests_per_car)
         for _ in range(tests):
             loss = draw_test_losses(rng, r)
-            kept = (1 - reset / 100) * (1 - loss / 100)  # pressures against placard
-            drive = _drive(rng, r, tuple(float(v) for v in 100 * (1 - kept)))
-            rows["features"].append(_features(_acc(car, drive, gain, config, rng), config.fs_hz))
+            drive = car.test_drive(loss, rng, r)
+            rows["features"].append(car.features(drive, config, rng))
             rows["ref_features"].append(refs)
             rows["tyre_loss_pct"].append(loss)
             rows["car_index"].append(car_index)
-            rows["vehicle_class"].append(vehicle_class)
+            rows["vehicle_class"].append(car.vehicle_class)
             rows["speed_kmh"].append(drive.speed_kmh)
             rows["payload_kg"].append(drive.payload_kg)
             rows["road_class"].append(drive.road_class)

@@ -16,6 +16,7 @@ from generator.calibration import (
     generate_calibrated,
     labels,
 )
+from generator.dataset import load
 from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.params import ParameterError
 from generator.road import RoadSpec
@@ -98,6 +99,22 @@ def test_calibrated_datasets_share_each_cars_references_and_ignore_the_worker_co
     assert one["car_index"].tolist() == [0, 0, 0, 1, 1, 1]
     np.testing.assert_array_equal(one["ref_features"][0], one["ref_features"][2])
     assert not np.array_equal(one["ref_features"][0], one["ref_features"][3], equal_nan=True)
+
+
+def test_the_dataset_command_line_makes_calibrated_files(cli, tmp_path):
+    out = tmp_path / "cal.npz"
+    args = ["-m", "generator", "dataset", "--episodes", "3", "--seed", "4", "--duration-s", "30"]
+    made = cli(*args, "--reference-drives", "2", "--tests-per-car", "2", "--out", str(out))
+    assert made.returncode == 0, made.stderr
+    data = load(out)
+    expected = generate_calibrated(
+        CalibratedConfig(episodes=3, seed=4, reference_drives=2, tests_per_car=2, duration_s=30.0)
+    )
+    np.testing.assert_array_equal(data.arrays["ref_features"], expected["ref_features"])
+    assert data.arrays["car_index"].tolist() == [0, 0, 1]
+    assert data.meta["config"]["calibrated"] is True
+    refused = cli(*args, "--reference-drives", "2", "--store", "raw", "--out", str(out))
+    assert_one_line_error(refused, "--reference-drives")
 
 
 # -- the calibrated model on cars it never saw ----------------------------------------------
