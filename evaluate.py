@@ -58,13 +58,16 @@ from models.calibrated import load_calibrated
 from models.checkpoint import load_checkpoint
 from models.config import CACHE_DIR, TrainedSetup
 from models.diagnosis import build_profile, diagnose_files
-from models.metrics import table
+from models.metrics import table, tyre_table
 from models.profile import CarProfile, model_fingerprint
 from models.scorecard import (
+    CALIBRATED_TEST_CARS,
     METRICS,
     REPORT_FILES,
+    calibrated_test_split,
     default_splits,
     other_code,
+    score_calibrated,
     score_splits,
     shared_episodes,
     split_warnings,
@@ -104,6 +107,32 @@ def print_scorecard(report: dict[str, Any]) -> None:
             base_drop = report["importance_macro_f1_drop"]["baseline"][group]
             print(f"  {group:30s} model {drop:+.3f}   baseline {base_drop:+.3f}")
     print(f"\nSSI features per window: {report['ssi_features_ms_per_window']:.1f} ms")
+    if "calibrated" in report:
+        print_calibrated(report["calibrated"])
+
+
+def print_calibrated(result: dict[str, Any]) -> None:
+    """The calibrated scorecard of :func:`models.scorecard.score_calibrated`."""
+    print(
+        f"\ncalibrated: cars never seen in training, every class ({result['n']} test drives, "
+        f"{result['path']}), each judged against its car's reference drives"
+    )
+    print(tyre_table(result["scores"]))
+    print("\nper vehicle class: false alarms / one tyre >= 20 % on the right tyre")
+    for vehicle_class, named in result["per_class"].items():
+        cells = []
+        for name, s in named.items():
+            big = [s["one_tyre"][b] for b in ("20-30", "30+")]
+            n = sum(b["n"] for b in big)
+            hit = sum((b["right_tyre"] or 0) * b["n"] for b in big) / max(n, 1)
+            cells.append(f"{name} {100 * (s['false_alarm_rate'] or 0):.1f} % / {100 * hit:.0f} %")
+        print(f"  {vehicle_class:8s} " + ";  ".join(cells))
+    print("\ncalibrated model, a feature group's deviation shuffled across drives:")
+    for group, change in result["importance"].items():
+        print(
+            f"  {group:24s} false alarms {100 * change['false_alarm_rise']:+.1f} pp, "
+            f"one tyre >= 20 % found {-100 * change['detection_drop_20pct']:+.1f} pp"
+        )
 
 
 def print_diagnoses(results: list[dict[str, Any]], modes: bool) -> None:
@@ -150,6 +179,14 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
         for message in split_warnings(setup, data):
             warn(data.path, message)
     report = {"model_path": str(args.model), **score_splits(model, baseline, splits, args.report)}
+    calibrated_path = Path(args.model).parent / CALIBRATED
+    if not args.data and calibrated_path.is_file():
+        calibrated = load_calibrated(calibrated_path)
+        data = calibrated_test_split(
+            calibrated.config_, args.calibrated_cars, args.cache_dir, args.workers
+        )
+        data.require_schema(SCHEMA)
+        report["calibrated"] = score_calibrated(calibrated, model, data)
     folder = Path(args.report)
     atomic_write_bytes(folder / METRICS, json.dumps(report, indent=2).encode())
     if args.json:
@@ -246,6 +283,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--save-profile", help="write the car's profile (JSON) from --reference")
     parser.add_argument(
         "--episodes", type=whole_number(1), default=TEST_EPISODES, help="default test split size"
+    )
+    parser.add_argument(
+        "--calibrated-cars",
+        type=whole_number(1),
+        default=CALIBRATED_TEST_CARS,
+        help="cars of the default calibrated test split (when calibrated.pt is beside --model)",
     )
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     parser.add_argument("--cache-dir", default=CACHE_DIR)

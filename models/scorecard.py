@@ -21,7 +21,7 @@ from features.vector import SCHEMA, extract_features
 from generator.dataset import Dataset, DatasetConfig, cached, episode_seeds
 from generator.env import TyreFaultEnv
 from models.config import SPLIT_SEEDS, UNSEEN_CARS, TrainedSetup, default_ranges
-from models.metrics import operating_points, scores
+from models.metrics import operating_points, scores, tyre_scores
 from models.plots import plot_confusion, plot_deflation, plot_detection
 
 HARD_EPISODES = 500
@@ -211,3 +211,95 @@ def score_splits(
     meta = next(iter(splits.values())).meta["config"]
     report["ssi_features_ms_per_window"] = ssi_ms_per_window(meta["duration_s"], meta["fs_hz"])
     return report
+
+
+CALIBRATED_TEST_CARS = 850
+"""Cars of the default calibrated test split: with 4 test drives each, about 1,000
+healthy ones (the false-alarm target is measured on at least 1,000)."""
+CALIBRATED_GROUPS = {
+    "body modes": FEATURE_GROUPS["body modes"],
+    "wheel-hop modes": FEATURE_GROUPS["wheel-hop modes"],
+    "axle modes": ("front_axle.", "rear_axle."),
+    "axle-force statistics": ("axle.", "axle_"),
+    "record level and gains": ("rms_", "energy_residual", "gain_"),
+}
+"""Feature groups of the calibrated model's shuffle test; every feature is in one group."""
+
+
+def calibrated_test_split(
+    run: dict[str, Any], cars: int, cache_dir: str | os.PathLike[str], workers: int = 1
+) -> Dataset:
+    """The default calibrated test split: ``cars`` cars of the wide fleet never seen in
+    training (master seed ``SPLIT_SEEDS["cal_test"]``), with the reference drives, test
+    drives per car, window and rate of the calibrated model's training run ``run``."""
+    from generator.calibration import CalibratedConfig, cached_calibrated
+
+    config = CalibratedConfig(
+        episodes=cars * int(run.get("tests_per_car", 4)),
+        seed=SPLIT_SEEDS["cal_test"],
+        reference_drives=int(run.get("reference_drives", 3)),
+        tests_per_car=int(run.get("tests_per_car", 4)),
+        duration_s=float(run.get("duration_s", 60.0)),
+        fs_hz=float(run.get("fs", 200.0)),
+    )
+    return cached_calibrated(config, cache_dir, "cal_test", workers=workers)
+
+
+def _per_tyre(predictor: Any, x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return predictor.predict_low(x, r), predictor.predict_loss(x, r)
+
+
+def _uncalibrated_per_tyre(model: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The one wheel the 5-class model names, as a low-tyre set, with its deflation."""
+    label = model.predict(x)
+    low = np.zeros((len(x), 4), dtype=bool)
+    low[label > 0, label[label > 0] - 1] = True
+    return low, np.where(low, model.predict_wheel_deflations(x), 0.0)
+
+
+def score_calibrated(calibrated: Any, model: Any, data: Dataset, seed: int = 0) -> dict[str, Any]:
+    """The calibrated model, the calibrated baseline and the uncalibrated model on the
+    same test drives of unseen cars (:func:`models.metrics.tyre_scores` each), per
+    vehicle class, and the calibrated model's shuffle test by feature group (the rise
+    of its false alarms and the fall of its one-tyre detection at 20 % or more)."""
+    x, r, loss = data.arrays["features"], data.arrays["ref_features"], data.arrays["tyre_loss_pct"]
+    predictors = {"calibrated model": _per_tyre(calibrated, x, r)}
+    if getattr(calibrated, "baseline_", None) is not None:
+        predictors["calibrated baseline"] = _per_tyre(calibrated.baseline_, x, r)
+    predictors["uncalibrated model"] = _uncalibrated_per_tyre(model, x)
+    classes = data.arrays["vehicle_class"]
+    out: dict[str, Any] = {"path": data.path, "n": len(x)}
+    out["scores"] = {name: tyre_scores(loss, low, est) for name, (low, est) in predictors.items()}
+    out["per_class"] = {
+        c: {
+            name: tyre_scores(loss[classes == c], low[classes == c], est[classes == c])
+            for name, (low, est) in predictors.items()
+        }
+        for c in sorted(set(classes.tolist()))
+    }
+
+    def detection(low: np.ndarray) -> float:
+        s = tyre_scores(loss, low)
+        big = [s["one_tyre"][b] for b in ("20-30", "30+")]
+        return sum((b["right_tyre"] or 0) * b["n"] for b in big) / max(sum(b["n"] for b in big), 1)
+
+    base_low = predictors["calibrated model"][0]
+    healthy = ~(loss >= 10.0).any(axis=1)
+    rng = np.random.default_rng(seed)
+    out["importance"] = {}
+    for group, prefixes in CALIBRATED_GROUPS.items():
+        cols = [k for k, name in enumerate(SCHEMA.names) if name.startswith(prefixes)]
+        shuffled = x.copy()
+        order = rng.permutation(len(x))
+        # The test drive's deviation in the group is another drive's: its own car's
+        # references stay, so the group's information is gone and the rest is intact.
+        mean = np.nanmean(r, axis=1)
+        shuffled[:, cols] = (x[order] - mean[order] + mean)[:, cols]
+        low = calibrated.predict_low(shuffled, r)
+        out["importance"][group] = {
+            "false_alarm_rise": float(
+                low[healthy].any(axis=1).mean() - base_low[healthy].any(axis=1).mean()
+            ),
+            "detection_drop_20pct": detection(base_low) - detection(low),
+        }
+    return out
