@@ -7,9 +7,11 @@ with ``--references`` healthy reference drives and test drives with zero to four
 low tyres. Trains :class:`models.calibrated.CalibratedTyreModel` and fits
 :class:`models.calibrated.CalibratedBaseline` on the training fleet, then scores
 on the test fleet, beside the uncalibrated model of ``--model`` (if given) on the
-same test drives, and a training-free reference score: the RMS over the axle-force
-features of the test drive's deviation from its references, in units of the
-fleet's within-car scatter, thresholded on the validation fleet's healthy drives.
+same test drives, a calibrated model on the modal parameters alone (body,
+wheel-hop and axle modes: the paper's features), and a training-free reference
+score: the RMS over the axle-force features of the test drive's deviation from its
+references, in units of the fleet's within-car scatter, thresholded on the
+validation fleet's healthy drives.
 
     python benchmarks/calibrated.py [--train-cars 600] [--test-cars 850] \
         [--model runs/default/model.pt]
@@ -47,6 +49,8 @@ from models.metrics import alarm_threshold, tyre_scores
 PROG = "benchmarks/calibrated.py"
 AXLE = [k for k, n in enumerate(SCHEMA.names) if n.startswith(("axle.", "axle_"))]
 """Columns of the axle-force band statistics (33)."""
+MODAL = ("bounce.", "pitch.", "roll.", "wheel_", "front_axle.", "rear_axle.")
+"""The modal parameters: body, wheel-hop and axle modes (the paper's features)."""
 
 
 class ReferenceScore:
@@ -121,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     model = CalibratedTyreModel(max_epochs=args.epochs).fit(*xy["train"], *xy["val"])
     fitted = time.perf_counter() - start
+    modal_only = CalibratedTyreModel(max_epochs=args.epochs, feature_prefixes=MODAL).fit(
+        *xy["train"], *xy["val"]
+    )
     baseline = CalibratedBaseline().fit(*xy["train"])
     xv, rv, lv = xy["val"]
     healthy_val = ~(lv >= LOW_PCT).any(axis=1)
@@ -128,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     x, r, loss = xy["test"]
     predictors: dict[str, tuple[np.ndarray, np.ndarray | None]] = {
         "calibrated model": (model.predict_low(x, r), model.predict_loss(x, r)),
+        "calibrated, modal only": (modal_only.predict_low(x, r), modal_only.predict_loss(x, r)),
         "calibrated baseline": (baseline.predict_low(x, r), baseline.predict_loss(x, r)),
         "reference score": (reference.predict_low(x, r), None),
     }

@@ -111,6 +111,9 @@ class CalibratedTyreModel(BaseEstimator):
         Seed of every random draw of the fit.
     device : str
         ``"cpu"`` or ``"cuda"``.
+    feature_prefixes : tuple of str, optional
+        Use only the features whose names start with one of these (the modal
+        parameters alone, say); None: all.
     """
 
     def __init__(
@@ -127,6 +130,7 @@ class CalibratedTyreModel(BaseEstimator):
         false_alarm_budget: float = 0.01,
         seed: int = 0,
         device: str = "cpu",
+        feature_prefixes: tuple[str, ...] | None = None,
     ) -> None:
         self.width = width
         self.depth = depth
@@ -140,12 +144,18 @@ class CalibratedTyreModel(BaseEstimator):
         self.false_alarm_budget = false_alarm_budget
         self.seed = seed
         self.device = device
+        self.feature_prefixes = feature_prefixes
+
+    def _columns(self) -> list[int]:
+        if self.feature_prefixes is None:
+            return list(range(len(SCHEMA.names)))
+        return [k for k, n in enumerate(SCHEMA.names) if n.startswith(tuple(self.feature_prefixes))]
 
     # -- inputs ------------------------------------------------------------------------------
     def _inputs(self, X: np.ndarray, R: np.ndarray) -> torch.Tensor:
         mean, _ = reference_stats(R)
         deviation = _nan_to_zero((np.asarray(X, dtype=np.float64) - mean) / self.scatter_)
-        return torch.as_tensor(deviation.clip(-50, 50), dtype=torch.float32)
+        return torch.as_tensor(deviation[:, self._columns()].clip(-50, 50), dtype=torch.float32)
 
     def _fit_scatter(self, X: np.ndarray, R: np.ndarray) -> None:
         """:attr:`scatter_`: the median over the training cars of each feature's
@@ -382,7 +392,9 @@ def load_calibrated(
             setattr(model, k, payload["arrays"][k].numpy().astype(np.float64))
         model.schema_ = stored
         model.n_features_in_ = len(stored.names)
-        model.net_ = _Net(len(stored.names), model.width, model.depth, model.dropout)
+        if model.feature_prefixes is not None:
+            model.feature_prefixes = tuple(model.feature_prefixes)
+        model.net_ = _Net(len(model._columns()), model.width, model.depth, model.dropout)
         model.net_.load_state_dict(payload["state_dict"])
         model.net_.eval()
         model.threshold_ = float(payload["threshold"])

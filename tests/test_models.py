@@ -432,6 +432,7 @@ def _train_on_saved(folder: Path, out_dir: Path, *options: str, run=run_in_proce
     """train.py for 20 epochs on ``folder``'s train.npz and val.npz (in this process
     unless ``run`` is :func:`conftest.run_cli`)."""
     data = ("--train", str(folder / "train.npz"), "--val", str(folder / "val.npz"))
+    options = ("--calibrated-cars", "0", *options)  # the calibrated model: test_calibration
     return run("train.py", *data, "--out-dir", str(out_dir), "--epochs", "20", *options)
 
 
@@ -506,7 +507,7 @@ def test_default_validation_drives_come_from_the_training_files_fleet(tiny_run, 
     result = cli(
         "train.py", "--train", str(folder / "train.npz"), "--val-episodes", "20",
         "--calibration-episodes", "10", "--cache-dir", str(tmp_path / "cache"),
-        "--out-dir", str(tmp_path / "runs"), "--epochs", "3",
+        "--out-dir", str(tmp_path / "runs"), "--epochs", "3", "--calibrated-cars", "0",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     config = load_checkpoint(tmp_path / "runs/default/model.pt").config_
