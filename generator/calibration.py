@@ -53,7 +53,14 @@ import numpy as np
 
 from common.workers import prepare_worker
 from features.vector import SCHEMA, extract_features
-from generator.dataset import Dataset, code_fingerprint, load, save
+from generator.dataset import (
+    Dataset,
+    code_fingerprint,
+    concatenate_shards,
+    dataset_meta,
+    load,
+    save,
+)
 from generator.env import ACC_BOUND, check_feature_window
 from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.params import CORNERS, ParameterError, VehicleParams
@@ -367,20 +374,9 @@ def generate_calibrated(
             futures = {pool.submit(run_cars, config, a, b): a for a, b in shards}
             for future in as_completed(futures):
                 done(futures[future], future.result())
-    ordered = [parts[a] for a in sorted(parts)]
-    arrays = {name: np.concatenate([p[name] for p in ordered]) for name in ordered[0]}
+    arrays = concatenate_shards(parts)
     arrays.update(labels(arrays["tyre_loss_pct"]))
-    from generator import __version__
-
-    meta = {
-        "generator_version": __version__,
-        "code_fingerprint": code_fingerprint(),
-        "config": config.to_dict(),
-        "seed": config.seed,
-        "feature_schema": SCHEMA.to_dict(),
-        "classes": list(FAULT_CLASSES),
-        "corners": list(CORNERS),
-    }
+    meta = {**dataset_meta(config), "corners": list(CORNERS)}
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
     return arrays
 

@@ -274,13 +274,20 @@ def generate(
         parts[a] = arrays
         if progress:
             progress(b - a)
-    ordered = [parts[a] for a in sorted(parts)]
-    arrays = {name: np.concatenate([p[name] for p in ordered]) for name in ordered[0]}
-    arrays["meta"] = np.array(json.dumps(_meta(config), sort_keys=True))
+    arrays = concatenate_shards(parts)
+    arrays["meta"] = np.array(json.dumps(dataset_meta(config), sort_keys=True))
     return arrays
 
 
-def _meta(config: DatasetConfig) -> dict[str, Any]:
+def concatenate_shards(parts: dict[int, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """One array per key from shards keyed by their first episode, in episode order."""
+    ordered = [parts[a] for a in sorted(parts)]
+    return {name: np.concatenate([p[name] for p in ordered]) for name in ordered[0]}
+
+
+def dataset_meta(config: Any) -> dict[str, Any]:
+    """A dataset file's ``meta`` (module docstring) for ``config`` (any dataset
+    configuration with ``to_dict()`` and ``seed``)."""
     from generator import __version__
 
     return {

@@ -375,8 +375,7 @@ def build_profile(
             warnings.append(
                 f"reference {recording.source} looks like a drive with the "
                 f"{FAULT_CLASSES[verdict]} tyre {loss:.0f} % low (uncalibrated model): a tyre "
-                "low at the reset is learnt "
-                "as normal; check the pressures and reset again"
+                "low at the reset is learnt as normal; check the pressures and reset again"
             )
         rows.append(x)
         gains.append([a.identification.gains for a in analyses])
