@@ -20,6 +20,7 @@ import numpy as np
 from features.vector import SCHEMA, extract_features
 from generator.dataset import Dataset, DatasetConfig, cached, episode_seeds
 from generator.env import TyreFaultEnv
+from models.calibrated import reference_stats
 from models.config import SPLIT_SEEDS, UNSEEN_CARS, TrainedSetup, default_ranges
 from models.metrics import operating_points, scores, tyre_scores
 from models.plots import plot_confusion, plot_deflation, plot_detection
@@ -285,21 +286,23 @@ def score_calibrated(calibrated: Any, model: Any, data: Dataset, seed: int = 0) 
 
     base_low = predictors["calibrated model"][0]
     healthy = ~(loss >= 10.0).any(axis=1)
+
+    def false_alarms(low: np.ndarray) -> float:
+        return float(low[healthy].any(axis=1).mean())
+
+    mean = reference_stats(r)[0]
     rng = np.random.default_rng(seed)
     out["importance"] = {}
     for group, prefixes in CALIBRATED_GROUPS.items():
         cols = [k for k, name in enumerate(SCHEMA.names) if name.startswith(prefixes)]
-        shuffled = x.copy()
         order = rng.permutation(len(x))
-        # The test drive's deviation in the group is another drive's: its own car's
-        # references stay, so the group's information is gone and the rest is intact.
-        mean = np.nanmean(r, axis=1)
+        # Each drive gets another drive's deviation in the group, from its own car's
+        # references: the group's information is gone, the rest is intact.
+        shuffled = x.copy()
         shuffled[:, cols] = (x[order] - mean[order] + mean)[:, cols]
         low = calibrated.predict_low(shuffled, r)
         out["importance"][group] = {
-            "false_alarm_rise": float(
-                low[healthy].any(axis=1).mean() - base_low[healthy].any(axis=1).mean()
-            ),
+            "false_alarm_rise": false_alarms(low) - false_alarms(base_low),
             "detection_drop_20pct": detection(base_low) - detection(low),
         }
     return out
