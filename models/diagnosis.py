@@ -354,7 +354,8 @@ def build_profile(
     ``options`` are :func:`diagnose_files`' reading options. Warned about: a
     reference whose windows disagree with the other references' beyond their
     expected scatter, one the uncalibrated ``model`` reads as a low tyre (a tyre low
-    at the reset would be learnt as normal), and the warnings of reading each file.
+    at the reset would be learnt as normal) or, for references unlike that model's
+    training fleet, that this cannot be checked; and the warnings of reading each file.
 
     Raises
     ------
@@ -364,6 +365,7 @@ def build_profile(
     """
     setup = TrainedSetup.from_config(model.config_)
     rows, references, gains, warnings = [], [], [], []
+    unchecked = 0
     for path in paths:
         recording = _read(path, options)
         analyses, x, notes = window_features(recording, setup)
@@ -371,7 +373,9 @@ def build_profile(
         labels = model.predict(x)
         verdict = majority(labels, model.predict_proba(x))
         loss = float(np.median(model.predict_deflation(x)[labels == verdict])) if verdict else 0.0
-        if verdict and loss >= FAULTY_REFERENCE_PCT:
+        unlike = bool(_ood_warnings(model, x))
+        unchecked += unlike
+        if verdict and loss >= FAULTY_REFERENCE_PCT and not unlike:
             warnings.append(
                 f"reference {recording.source} looks like a drive with the "
                 f"{FAULT_CLASSES[verdict]} tyre {loss:.0f} % low (uncalibrated model): a tyre "
@@ -387,6 +391,12 @@ def build_profile(
                 "windows": len(x),
                 "verdict": FAULT_CLASSES[verdict],
             }
+        )
+    if unchecked:
+        warnings.append(
+            f"{unchecked} of {len(references)} reference drive(s) are unlike the uncalibrated "
+            "model's training fleet: whether a tyre was already low at the reset cannot be "
+            "checked; make sure the pressures were at placard when the references were driven"
         )
     total = sum(r["duration_s"] for r in references)
     if total < MIN_REFERENCE_S:

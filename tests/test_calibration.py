@@ -321,3 +321,20 @@ def test_library_and_command_line_give_the_same_calibrated_verdicts(
         "--json",
     )
     assert json.loads(cli.stdout) == library
+
+
+def test_a_reference_with_a_low_tyre_is_warned_about(reduced_run, tmp_path):
+    # A paper-family car (the uncalibrated model's own): two healthy references and one
+    # driven with the front left tyre 35 % low, which the reset would learn as normal.
+    from generator import presets
+
+    car = presets.paper()
+    refs = []
+    for k, deflation in enumerate(((0, 0, 0, 0), (0, 0, 0, 0), (35, 0, 0, 0))):
+        refs.append(tmp_path / f"ref{k}.csv")
+        write_recording(_drive(car, 300 + k, 40 + 20 * k, 0, deflation=deflation), refs[-1])
+    model = load_checkpoint(reduced_run / "model.pt")
+    calibrated = load_calibrated(reduced_run / "calibrated.pt")
+    _, notes = build_profile(refs, model, calibrated, "x")
+    flagged = [n for n in notes if "looks like a drive with the fl tyre" in n]
+    assert len(flagged) == 1 and "ref2.csv" in flagged[0]
