@@ -14,8 +14,14 @@ wheel, those warned first for another wheel, and the times to the warning; for
 healthy drives as long as the longer test, the drives with a false warning
 (Wilson's 95 % interval) and the false warnings per hour of driving.
 
+With ``--calibrated`` the monitor is the calibrated model beside ``--model``
+(``calibrated.pt``): each drive is a car of the wide fleet, never seen in training,
+learnt from its reference drives at the reset, then driven with the tyre deflated
+against the reset (all four also moved by the temperature), and every window is
+judged against the references.
+
     python benchmarks/time_to_warning.py --model runs/default/model.pt [--drives 25]
-        [--seed 3600] [--confirm 1 2 3] [--workers 2]
+        [--seed 3600] [--confirm 1 2 3] [--workers 2] [--calibrated]
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
@@ -34,9 +42,11 @@ from common.cli import ArgumentParser, run_main, whole_number
 from common.workers import prepare_worker
 from features.errors import FeaturesError
 from features.vector import extract_features
+from generator.calibration import CalibratedCar, CalibratedConfig, FleetRanges
 from generator.env import TyreFaultEnv
 from generator.params import CORNERS, ParameterError
 from generator.scenario import ScenarioRanges, draw_scenario
+from models.calibrated import five_class, load_calibrated
 from models.checkpoint import load_checkpoint
 from models.config import TrainedSetup
 from models.metrics import confirmed_warnings
@@ -73,42 +83,54 @@ def drive_features(spec: DriveSpec, seed: np.random.SeedSequence) -> np.ndarray:
     return np.array([extract_features(w.astype(np.float64), spec.fs_hz) for w in windows])
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    parser.add_argument("--model", required=True)
-    parser.add_argument("--drives", type=whole_number(1), default=25, help="per wheel and test")
-    parser.add_argument("--healthy", type=whole_number(1), default=100, help="healthy drives")
-    parser.add_argument("--seed", type=whole_number(0), default=3600)
-    parser.add_argument("--confirm", type=whole_number(1), nargs="+", default=[1, 2, 3])
-    parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
-    args = parser.parse_args(argv)
-    model = load_checkpoint(args.model)
-    setup = TrainedSetup.from_config(model.config_)
-    preset, window_s, fs_hz = setup.preset, setup.duration_s, setup.fs_hz
-    base = setup.ranges or ScenarioRanges()
+@dataclasses.dataclass(frozen=True)
+class CalibratedSpec:
+    """One calibrated drive: a fleet car, its references, then ``windows`` test windows."""
 
-    def spec(pinned: dict, speed: tuple[float, float | None], minutes: float) -> DriveSpec:
-        lo, hi = max(speed[0], base.speed_kmh[0]), speed[1] or base.speed_kmh[1]
-        ranges = dataclasses.replace(base, speed_kmh=(lo, hi))
-        windows = math.ceil(60.0 * minutes / window_s)
-        return DriveSpec(preset, ranges, pinned, windows, window_s, fs_hz)
+    ranges: FleetRanges
+    wheel: str
+    deflation_pct: float
+    windows: int
+    reference_drives: int
+    window_s: float
+    fs_hz: float
 
-    longest = max(minutes for *_, minutes in TESTS)
-    jobs = {
-        ("healthy", "none", k): spec({"wheel": "none"}, (0.0, None), longest)
-        for k in range(args.healthy)
-    }
-    for name, deflation, speed, minutes in TESTS:
-        for wheel in CORNERS:
-            pinned = {"wheel": wheel, "deflation_pct": deflation}
-            for k in range(args.drives):
-                jobs[(name, wheel, k)] = spec(pinned, speed, minutes)
-    seeds = np.random.SeedSequence(args.seed).spawn(len(jobs))
-    with ProcessPoolExecutor(max_workers=args.workers, initializer=prepare_worker) as pool:
-        features = dict(zip(jobs, pool.map(drive_features, jobs.values(), seeds), strict=True))
-    labels = {key: model.predict(x) for key, x in features.items()}
 
-    print(f"{args.model}: {window_s:g} s windows, master seed {args.seed}")
+def calibrated_drive_features(
+    spec: CalibratedSpec, seed: np.random.SeedSequence
+) -> tuple[np.ndarray, np.ndarray]:
+    """Feature vectors of the test windows (windows, F) and of the references (K, F).
+
+    The car, its reset, payload, road class, speed, noise and the tyres' losses
+    (the deflated one's and every tyre's temperature shift) are drawn once per drive;
+    every window is a new stretch of road.
+    """
+    rng = np.random.default_rng(seed)
+    r = spec.ranges
+    config = CalibratedConfig(
+        episodes=1,
+        seed=0,
+        reference_drives=spec.reference_drives,
+        duration_s=spec.window_s,
+        fs_hz=spec.fs_hz,
+        ranges=r,
+    )
+    car = CalibratedCar.draw(rng, r)
+    refs = car.references(config, rng)
+    loss = np.zeros(4)
+    if spec.wheel != "none":
+        loss[CORNERS.index(spec.wheel)] = spec.deflation_pct
+    common = rng.uniform(-r.temperature_pct, r.temperature_pct)
+    own = rng.uniform(-r.tyre_scatter_pct, r.tyre_scatter_pct, 4)
+    loss = 100 * (1 - (1 - loss / 100) * (1 - common / 100) * (1 - own / 100))
+    drive = car.test_drive(loss, rng, r)
+    windows = np.array([car.features(drive, config, rng) for _ in range(spec.windows)])
+    return windows, refs
+
+
+def report(labels: dict, args: Any, window_s: float, longest: float) -> None:
+    """Per confirmation count: per test, the drives warned in time for the right wheel,
+    those warned first for another, the times; the healthy drives' false warnings."""
     for confirm in args.confirm:
         print(f"\nwarning after {confirm} consecutive window(s) name the same wheel")
         for name, deflation, _, minutes in TESTS:
@@ -141,6 +163,89 @@ def main(argv: list[str] | None = None) -> int:
             f"warning (95 % interval {100 * low:.0f}-{100 * high:.0f} %), "
             f"{sum(counts) / hours:.2f} false warnings per hour"
         )
+
+
+def calibrated_main(args: Any) -> int:
+    """The regulations' tests with the calibrated model on cars of the wide fleet."""
+    calibrated = load_calibrated(Path(args.model).parent / "calibrated.pt")
+    run = calibrated.config_
+    window_s, fs_hz = float(run.get("duration_s", 60.0)), float(run.get("fs", 200.0))
+    references = int(run.get("reference_drives", 3))
+    base = FleetRanges()
+
+    def spec(wheel: str, deflation: float, speed: tuple, minutes: float) -> CalibratedSpec:
+        lo, hi = max(speed[0], base.speed_kmh[0]), speed[1] or base.speed_kmh[1]
+        ranges = dataclasses.replace(base, speed_kmh=(lo, hi))
+        windows = math.ceil(60.0 * minutes / window_s)
+        return CalibratedSpec(ranges, wheel, deflation, windows, references, window_s, fs_hz)
+
+    longest = max(minutes for *_, minutes in TESTS)
+    jobs = {
+        ("healthy", "none", k): spec("none", 0.0, (0.0, None), longest) for k in range(args.healthy)
+    }
+    for name, deflation, speed, minutes in TESTS:
+        for wheel in CORNERS:
+            for k in range(args.drives):
+                jobs[(name, wheel, k)] = spec(wheel, deflation, speed, minutes)
+    seeds = np.random.SeedSequence(args.seed).spawn(len(jobs))
+    with ProcessPoolExecutor(max_workers=args.workers, initializer=prepare_worker) as pool:
+        drives = dict(
+            zip(jobs, pool.map(calibrated_drive_features, jobs.values(), seeds), strict=True)
+        )
+    labels = {}
+    for key, (x, refs) in drives.items():
+        r = np.broadcast_to(refs, (len(x), *refs.shape))
+        labels[key] = five_class(calibrated.predict_low(x, r), calibrated.predict_loss(x, r))
+    print(
+        f"{args.model} (calibrated, {references} reference drives a car of the wide fleet): "
+        f"{window_s:g} s windows, master seed {args.seed}"
+    )
+    report(labels, args, window_s, longest)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", required=True)
+    parser.add_argument("--drives", type=whole_number(1), default=25, help="per wheel and test")
+    parser.add_argument("--healthy", type=whole_number(1), default=100, help="healthy drives")
+    parser.add_argument("--seed", type=whole_number(0), default=3600)
+    parser.add_argument("--confirm", type=whole_number(1), nargs="+", default=[1, 2, 3])
+    parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--calibrated", action="store_true", help="the calibrated model, cars of the wide fleet"
+    )
+    args = parser.parse_args(argv)
+    if args.calibrated:
+        return calibrated_main(args)
+    model = load_checkpoint(args.model)
+    setup = TrainedSetup.from_config(model.config_)
+    preset, window_s, fs_hz = setup.preset, setup.duration_s, setup.fs_hz
+    base = setup.ranges or ScenarioRanges()
+
+    def spec(pinned: dict, speed: tuple[float, float | None], minutes: float) -> DriveSpec:
+        lo, hi = max(speed[0], base.speed_kmh[0]), speed[1] or base.speed_kmh[1]
+        ranges = dataclasses.replace(base, speed_kmh=(lo, hi))
+        windows = math.ceil(60.0 * minutes / window_s)
+        return DriveSpec(preset, ranges, pinned, windows, window_s, fs_hz)
+
+    longest = max(minutes for *_, minutes in TESTS)
+    jobs = {
+        ("healthy", "none", k): spec({"wheel": "none"}, (0.0, None), longest)
+        for k in range(args.healthy)
+    }
+    for name, deflation, speed, minutes in TESTS:
+        for wheel in CORNERS:
+            pinned = {"wheel": wheel, "deflation_pct": deflation}
+            for k in range(args.drives):
+                jobs[(name, wheel, k)] = spec(pinned, speed, minutes)
+    seeds = np.random.SeedSequence(args.seed).spawn(len(jobs))
+    with ProcessPoolExecutor(max_workers=args.workers, initializer=prepare_worker) as pool:
+        features = dict(zip(jobs, pool.map(drive_features, jobs.values(), seeds), strict=True))
+    labels = {key: model.predict(x) for key, x in features.items()}
+
+    print(f"{args.model}: {window_s:g} s windows, master seed {args.seed}")
+    report(labels, args, window_s, longest)
     return 0
 
 
