@@ -82,6 +82,36 @@ class _Net(nn.Module):
         return self.low(h), self.loss(h)
 
 
+def augmented(
+    X: np.ndarray, R: np.ndarray, loss_pct: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Training drives with more reference noise and more healthy drives, at no cost.
+
+    Beside every test drive with its K references: the same drive against each set of
+    K - 1 of them (the missing one NaN, which :func:`reference_stats` skips), so that
+    the model sees the noise of other reference means; and every reference drive of
+    every car as a healthy test drive (losses 0: it was driven at the reset) against
+    the car's other references. Cars are told apart by their reference drives.
+    """
+    X, R, loss = (np.asarray(a, dtype=np.float64) for a in (X, R, loss_pct))
+    k = R.shape[1]
+    if k < 2:
+        return X, R, loss
+    gap = np.full_like(R[:, :1], np.nan)
+    xs, rs, ls = [X], [R], [loss]
+    for drop in range(k):
+        xs.append(X)
+        rs.append(np.concatenate([np.delete(R, drop, axis=1), gap], axis=1))
+        ls.append(loss)
+    _, first = np.unique(np.nan_to_num(R.reshape(len(R), -1), nan=-1e9), axis=0, return_index=True)
+    cars = R[np.sort(first)]
+    for drop in range(k):
+        xs.append(cars[:, drop])
+        rs.append(np.concatenate([np.delete(cars, drop, axis=1), gap[: len(cars)]], axis=1))
+        ls.append(np.zeros((len(cars), loss.shape[1])))
+    return np.concatenate(xs), np.concatenate(rs), np.concatenate(ls)
+
+
 class CalibratedTyreModel(BaseEstimator):
     """Each tyre low or not, and its loss against the reset, from test and reference drives.
 
@@ -114,6 +144,10 @@ class CalibratedTyreModel(BaseEstimator):
     feature_prefixes : tuple of str, optional
         Use only the features whose names start with one of these (the modal
         parameters alone, say); None: all.
+    augment : bool
+        Train on :func:`augmented` drives (the validation drives stay as they are).
+        On 600 training cars it found 82 % of the one-tyre losses of 10-20 % at 1 %
+        false alarms instead of 50 % (``docs/calibration.md``).
     """
 
     def __init__(
@@ -131,6 +165,7 @@ class CalibratedTyreModel(BaseEstimator):
         seed: int = 0,
         device: str = "cpu",
         feature_prefixes: tuple[str, ...] | None = None,
+        augment: bool = True,
     ) -> None:
         self.width = width
         self.depth = depth
@@ -145,6 +180,7 @@ class CalibratedTyreModel(BaseEstimator):
         self.seed = seed
         self.device = device
         self.feature_prefixes = feature_prefixes
+        self.augment = augment
 
     def _columns(self) -> list[int]:
         if self.feature_prefixes is None:
@@ -184,6 +220,8 @@ class CalibratedTyreModel(BaseEstimator):
         validation drives, whose healthy ones then set the alarm threshold."""
         gen = torch.Generator().manual_seed(self.seed)
         self._fit_scatter(X, R)
+        if self.augment:
+            X, R, loss_pct = augmented(X, R, loss_pct)
         self.schema_ = SCHEMA
         self.n_features_in_ = np.asarray(X).shape[1]
         xt, xv = self._inputs(X, R), self._inputs(X_val, R_val)
