@@ -59,8 +59,10 @@ from models.checkpoint import load_checkpoint
 from models.config import CACHE_DIR, TrainedSetup
 from models.diagnosis import build_profile, diagnose_files
 from models.metrics import table, tyre_table
+from models.plots import plot_tyre_scores
 from models.profile import CarProfile, model_fingerprint
 from models.scorecard import (
+    CALIBRATED_PNG,
     CALIBRATED_TEST_CARS,
     METRICS,
     REPORT_FILES,
@@ -187,6 +189,7 @@ def evaluate_datasets(args: argparse.Namespace, model: Any, baseline: ThresholdB
         )
         data.require_schema(SCHEMA)
         report["calibrated"] = score_calibrated(calibrated, model, data)
+        plot_tyre_scores(report["calibrated"]["scores"], Path(args.report) / CALIBRATED_PNG)
     folder = Path(args.report)
     atomic_write_bytes(folder / METRICS, json.dumps(report, indent=2).encode())
     if args.json:

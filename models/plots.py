@@ -84,3 +84,34 @@ def plot_deflation(named: dict[str, tuple[np.ndarray, np.ndarray]], path: str | 
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return save_png(fig, path)
+
+
+def plot_tyre_scores(named: dict[str, dict[str, Any]], path: str | Path) -> Path:
+    """Grouped bars of :func:`models.metrics.tyre_scores` results: false alarms, one
+    low tyre named alone per loss bin, the exact set of 2-4, a diffuse loss detected."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.2, 4.2))
+    groups = {
+        "false alarms\n(healthy)": lambda s: s["false_alarm_rate"],
+        "1 tyre 10-20 %\nthat tyre": lambda s: s["one_tyre"]["10-20"]["right_tyre"],
+        "1 tyre 20-30 %\nthat tyre": lambda s: s["one_tyre"]["20-30"]["right_tyre"],
+        "1 tyre 30-50 %\nthat tyre": lambda s: s["one_tyre"]["30+"]["right_tyre"],
+        "2-4 low\nexact set": lambda s: s["multi_exact_set"],
+        "all four >= 20 %\ndetected": lambda s: s["diffuse_detected"],
+    }
+    width = 0.8 / max(len(named), 1)
+    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+    for k, ((name, s), colour) in enumerate(zip(named.items(), colours, strict=False)):
+        values = [fn(s) or 0.0 for fn in groups.values()]
+        x = np.arange(len(groups)) + (k - (len(named) - 1) / 2) * width
+        ax.bar(x, values, width, color=colour, label=name)
+        for xi, v in zip(x, values, strict=True):
+            ax.text(xi, v + 0.01, f"{100 * v:.0f}", ha="center", fontsize=6)
+    ax.set_xticks(np.arange(len(groups)), list(groups), fontsize=7)
+    ax.set_ylim(0, 1.08)
+    ax.set_ylabel("rate (-)")
+    ax.set_title("Per-tyre diagnosis on cars never seen in training")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return save_png(fig, path)

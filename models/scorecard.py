@@ -27,13 +27,14 @@ from models.plots import plot_confusion, plot_deflation, plot_detection
 
 HARD_EPISODES = 500
 """Drives of each shifted default split (``unseen_cars``, ``road_E``)."""
-METRICS, CONFUSION, DETECTION, DEFLATION = (
+METRICS, CONFUSION, DETECTION, DEFLATION, CALIBRATED_PNG = (
     "metrics.json",
     "confusion_matrices.png",
     "detection_vs_deflation.png",
     "deflation_pred_vs_true.png",
+    "calibrated_scorecard.png",
 )
-REPORT_FILES = (METRICS, CONFUSION, DETECTION, DEFLATION)
+REPORT_FILES = (METRICS, CONFUSION, DETECTION, DEFLATION, CALIBRATED_PNG)
 """What a report folder receives."""
 FEATURE_GROUPS = {
     "body modes": ("bounce.", "pitch.", "roll."),

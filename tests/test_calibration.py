@@ -8,6 +8,7 @@ import pytest
 from conftest import assert_one_line_error, run_cli, run_in_process
 
 from features.recording import Recording, write_recording
+from features.vector import SCHEMA
 from generator import modes_by_label, simulate_drives
 from generator.calibration import (
     CalibratedConfig,
@@ -338,3 +339,29 @@ def test_a_reference_with_a_low_tyre_is_warned_about(reduced_run, tmp_path):
     _, notes = build_profile(refs, model, calibrated, "x")
     flagged = [n for n in notes if "looks like a drive with the fl tyre" in n]
     assert len(flagged) == 1 and "ref2.csv" in flagged[0]
+
+
+def test_the_calibrated_scorecard_scores_three_predictors_and_plots_them(reduced_run, tmp_path):
+    from generator.calibration import cached_calibrated
+    from models.plots import plot_tyre_scores
+    from models.scorecard import CALIBRATED_GROUPS, score_calibrated
+
+    groups = [[g for g, p in CALIBRATED_GROUPS.items() if n.startswith(p)] for n in SCHEMA.names]
+    assert all(len(g) == 1 for g in groups)
+    data = cached_calibrated(CalibratedConfig(episodes=24, seed=7300), tmp_path, "cal", workers=2)
+    calibrated = load_calibrated(reduced_run / "calibrated.pt")
+    result = score_calibrated(calibrated, load_checkpoint(reduced_run / "model.pt"), data)
+    assert list(result["scores"]) == [
+        "calibrated model",
+        "calibrated baseline",
+        "uncalibrated model",
+    ]
+    assert result["n"] == 24 and set(result["importance"]) == set(CALIBRATED_GROUPS)
+    own = tyre_scores(
+        data.arrays["tyre_loss_pct"],
+        calibrated.predict_low(data.arrays["features"], data.arrays["ref_features"]),
+        calibrated.predict_loss(data.arrays["features"], data.arrays["ref_features"]),
+    )
+    assert result["scores"]["calibrated model"] == own
+    png = plot_tyre_scores(result["scores"], tmp_path / "scores.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
