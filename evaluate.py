@@ -10,10 +10,13 @@ Dataset mode scores both models on a test split neither has seen. With no
 ``--data`` it scores three default splits, generated once and cached: the
 in-distribution test split (master seed 3000, the training fleet), ``unseen_cars``
 (cars from a pool held out of training) and ``road_E`` (ISO 8608 class E, a
-rougher road than any in training). It prints a side-by-side table and writes
-``metrics.json`` and PNG plots (confusion matrices, detection rate vs deflation,
-predicted vs true deflation) to ``--report`` (default: ``report/`` beside the
-model).
+rougher road than any in training). With ``calibrated.pt`` beside the model it
+also scores the calibrated split: ``--calibrated-cars`` cars of every class never
+seen in training, each test drive judged against its car's reference drives, beside
+the calibrated baseline and the uncalibrated model on the same drives. It prints
+side-by-side tables and writes ``metrics.json`` and PNG plots (confusion matrices,
+detection rate vs deflation, predicted vs true deflation, the calibrated per-tyre
+scorecard) to ``--report`` (default: ``report/`` beside the model).
 
 CSV mode runs the model (or, with ``--baseline``, the baseline) on recordings in
 the project's format and prints one line per file, or JSON with ``--json``. With
