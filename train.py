@@ -1,22 +1,32 @@
-"""Train the tyre-fault classifier and fit the thresholded-SSI baseline.
+"""Train the calibrated and the uncalibrated tyre-fault models and their baselines.
 
     python train.py                       # built-in defaults, about 5 minutes on 2 cores
     python train.py --train data/train.npz --val data/val.npz --out-dir runs --name mine
 
-With no datasets given, the default training and validation splits are made with
-the Gymnasium generator (``python -m generator dataset --car-ids 0 50`` with the same
-seed and episode count makes the same episodes) and cached
-under ``--cache-dir``, so a second run starts training at once; so is a split of
-healthy drives that, with the validation split's healthy drives, sets the alarm
-threshold (``--calibration`` gives one, ``--calibration-episodes 0`` or a given
-``--val`` without it leaves the validation split's alone). With ``--train`` the
-default validation and calibration splits drive the training file's fleet and
-roads (its randomisation ranges). Splits use disjoint master seeds
-(:data:`models.config.SPLIT_SEEDS`), so no scenario is in two of them; the run's
-configuration is :class:`models.config.TrainConfig`, an option a field. Writes
-``runs/<name>/model.pt`` (the network, its normaliser, feature schema, alarm
-threshold, configuration and validation metrics) and ``runs/<name>/baseline.json``, and prints the
-validation scores of both.
+The calibrated model (``runs/<name>/calibrated.pt``, with the calibrated baseline)
+judges each tyre against the car's own healthy reference drives. It is trained on
+``--calibrated-cars`` cars of every vehicle class of the wide fleet
+(:mod:`generator.calibration`), each with ``--reference-drives`` reference drives
+and ``--tests-per-car`` test drives, and its alarm threshold is set on the healthy
+drives of a validation fleet and a healthy-only fleet (``--calibrated-cars 0``:
+none is trained, and one left from an earlier run is removed).
+
+The uncalibrated classifier (``runs/<name>/model.pt``) and the thresholded-SSI
+baseline (``baseline.json``) judge a drive against the training fleet. With no
+datasets given, their default training and validation splits are made with the
+Gymnasium generator (``python -m generator dataset --car-ids 0 50`` with the same
+seed and episode count makes the same episodes), and so is a split of healthy drives
+that, with the validation split's healthy drives, sets the alarm threshold
+(``--calibration`` gives one, ``--calibration-episodes 0`` or a given ``--val``
+without it leaves the validation split's alone). With ``--train`` the default
+validation and calibration splits drive the training file's fleet and roads (its
+randomisation ranges).
+
+Every default split is cached under ``--cache-dir``, so a second run starts training
+at once. Splits use disjoint master seeds (:data:`models.config.SPLIT_SEEDS`), so no
+scenario is in two of them; the run's configuration is
+:class:`models.config.TrainConfig`, an option a field, saved whole in the
+checkpoints. Prints the validation scores of every model.
 """
 
 from __future__ import annotations
