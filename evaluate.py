@@ -61,7 +61,7 @@ from models.calibrated import load_calibrated
 from models.checkpoint import load_checkpoint
 from models.config import CACHE_DIR, TrainedSetup
 from models.diagnosis import build_profile, diagnose_files
-from models.metrics import table, tyre_table
+from models.metrics import right_tyre_rate, table, tyre_table
 from models.plots import plot_tyre_scores
 from models.profile import CarProfile, model_fingerprint
 from models.scorecard import (
@@ -127,9 +127,7 @@ def print_calibrated(result: dict[str, Any]) -> None:
     for vehicle_class, named in result["per_class"].items():
         cells = []
         for name, s in named.items():
-            big = [s["one_tyre"][b] for b in ("20-30", "30+")]
-            n = sum(b["n"] for b in big)
-            hit = sum((b["right_tyre"] or 0) * b["n"] for b in big) / max(n, 1)
+            hit = right_tyre_rate(s)
             cells.append(f"{name} {100 * (s['false_alarm_rate'] or 0):.1f} % / {100 * hit:.0f} %")
         print(f"  {vehicle_class:8s} " + ";  ".join(cells))
     print("\ncalibrated model, a feature group's deviation shuffled across drives:")

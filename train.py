@@ -58,9 +58,9 @@ from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.scenario import FAULT_CLASSES, ScenarioRanges, ranges_from_dict
 from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
 from models.calibrated import (
-    LOW_PCT,
     CalibratedBaseline,
     CalibratedTyreModel,
+    healthy_drives,
     save_calibrated,
 )
 from models.checkpoint import save_checkpoint
@@ -123,7 +123,7 @@ def train_calibrated(config: TrainConfig, out: Path) -> dict[str, dict]:
     model.fit(*arrays["cal_train"], *arrays["cal_val"])
     # The alarm threshold from every healthy drive it was not trained on.
     held_out = [arrays[name] for name in splits if name != "cal_train"]
-    healthy = [~(loss >= LOW_PCT).any(axis=1) for _, _, loss in held_out]
+    healthy = [healthy_drives(loss) for _, _, loss in held_out]
     model.calibrate(
         np.concatenate([x[h] for (x, _, _), h in zip(held_out, healthy, strict=True)]),
         np.concatenate([r[h] for (_, r, _), h in zip(held_out, healthy, strict=True)]),

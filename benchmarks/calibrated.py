@@ -38,13 +38,14 @@ from common.errors import ProjectError
 from features.vector import SCHEMA
 from generator.calibration import CalibratedConfig, cached_calibrated
 from models.calibrated import (
-    LOW_PCT,
     CalibratedBaseline,
     CalibratedTyreModel,
+    healthy_drives,
     reference_stats,
 )
 from models.checkpoint import load_checkpoint
-from models.metrics import alarm_threshold, tyre_scores
+from models.metrics import alarm_threshold, right_tyre_rate, tyre_scores
+from models.scorecard import uncalibrated_per_tyre
 
 PROG = "benchmarks/calibrated.py"
 AXLE = [k for k, n in enumerate(SCHEMA.names) if n.startswith(("axle.", "axle_"))]
@@ -130,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     baseline = CalibratedBaseline().fit(*xy["train"])
     xv, rv, lv = xy["val"]
-    healthy_val = ~(lv >= LOW_PCT).any(axis=1)
+    healthy_val = healthy_drives(lv)
     reference = ReferenceScore().fit(xy["train"][1], xv[healthy_val], rv[healthy_val])
     x, r, loss = xy["test"]
     predictors: dict[str, tuple[np.ndarray, np.ndarray | None]] = {
@@ -140,11 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         "reference score": (reference.predict_low(x, r), None),
     }
     if args.model:
-        plain = load_checkpoint(args.model)
-        label = plain.predict(x)
-        low = np.zeros((len(x), 4), dtype=bool)
-        low[label > 0, label[label > 0] - 1] = True
-        predictors["uncalibrated model"] = (low, plain.predict_wheel_deflations(x) * low)
+        predictors["uncalibrated model"] = uncalibrated_per_tyre(load_checkpoint(args.model), x)
     print(
         f"{len(train)} / {len(val)} / {len(test)} test drives of {args.train_cars} / "
         f"{args.val_cars} / {args.test_cars} cars ({args.references} references each; made or "
@@ -168,9 +165,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             low, loss_pred = predictors[name]
             s = tyre_scores(loss[m], low[m], None if loss_pred is None else loss_pred[m])
-            right = [s["one_tyre"][b] for b in ("20-30", "30+")]
-            n = sum(b["n"] for b in right)
-            hit = sum((b["right_tyre"] or 0) * b["n"] for b in right) / max(n, 1)
+            hit = right_tyre_rate(s)
             cells.append(f"{100 * (s['false_alarm_rate'] or 0):5.1f} % FA, {100 * hit:5.1f} %")
         print(f"  {c:8s} ({int(m.sum())} drives): " + "  |  ".join(cells))
     return 0

@@ -35,14 +35,13 @@ from torch import nn
 
 from common.io import atomic_write_bytes
 from features.vector import SCHEMA, FeatureSchema
+from generator.calibration import LOW_PCT
 from generator.params import CORNERS
 from models.checkpoint import CheckpointError, read_checkpoint
 from models.metrics import alarm_threshold
 
 FORMAT = "tyre-ssi-calibrated/1"
 """Format tag of a calibrated model's checkpoint."""
-LOW_PCT = 10.0
-"""A tyre is low from this loss against the reset on (%), as in the training labels."""
 WHEEL_F = tuple(SCHEMA.names.index(f"wheel_{c}.f_hz") for c in CORNERS)
 """Columns of the four wheel-hop frequencies."""
 
@@ -61,6 +60,11 @@ def reference_stats(references: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean = total / count
         var = np.where(found, (r - mean[:, None, :]) ** 2, 0.0).sum(axis=1) / count
     return mean, np.sqrt(var)
+
+
+def healthy_drives(loss_pct: np.ndarray) -> np.ndarray:
+    """Rows of tyre losses (N, 4, %) with no tyre low (:data:`LOW_PCT`), as a mask."""
+    return ~(np.asarray(loss_pct) >= LOW_PCT).any(axis=1)
 
 
 def _nan_to_zero(a: np.ndarray) -> np.ndarray:
@@ -270,7 +274,7 @@ class CalibratedTyreModel(BaseEstimator):
                     break
         self.net_.load_state_dict(best_state)
         self.net_.eval()
-        healthy = ~(np.asarray(loss_val) >= LOW_PCT).any(axis=1)
+        healthy = healthy_drives(loss_val)
         self.calibrate(np.asarray(X_val)[healthy], np.asarray(R_val)[healthy])
         return self
 
@@ -357,7 +361,7 @@ class CalibratedBaseline(BaseEstimator):
         loss = np.asarray(loss_pct, dtype=np.float64)
         low = (loss >= LOW_PCT) & np.isfinite(drops)
         self.slope_ = float(np.sum(drops[low] * loss[low]) / np.sum(drops[low] ** 2))
-        healthy = ~(loss >= LOW_PCT).any(axis=1)
+        healthy = healthy_drives(loss)
         scores = self.fault_score(X[healthy], R[healthy])
         self.threshold_ = alarm_threshold(scores, self.false_alarm_budget)
         return self

@@ -281,6 +281,14 @@ def tyre_scores(
     return out
 
 
+def right_tyre_rate(scores: dict[str, Any], bins: tuple[str, ...] = ("20-30", "30+")) -> float:
+    """Share of the one-low-tyre drives of ``bins`` (:func:`tyre_scores`) on which that
+    tyre alone was named; 0 when there are none (-)."""
+    picked = [scores["one_tyre"][b] for b in bins]
+    n = sum(b["n"] for b in picked)
+    return sum((b["right_tyre"] or 0) * b["n"] for b in picked) / max(n, 1)
+
+
 def tyre_table(named: dict[str, dict[str, Any]]) -> str:
     """Side-by-side text table of :func:`tyre_scores` results."""
     rows = [("false alarms (healthy)", lambda s: _pct(s["false_alarm_rate"]))]

@@ -20,9 +20,9 @@ import numpy as np
 from features.vector import SCHEMA, extract_features
 from generator.dataset import Dataset, DatasetConfig, cached, episode_seeds
 from generator.env import TyreFaultEnv
-from models.calibrated import reference_stats
+from models.calibrated import healthy_drives, reference_stats
 from models.config import SPLIT_SEEDS, UNSEEN_CARS, TrainedSetup, default_ranges
-from models.metrics import operating_points, scores, tyre_scores
+from models.metrics import operating_points, right_tyre_rate, scores, tyre_scores
 from models.plots import plot_confusion, plot_deflation, plot_detection
 
 HARD_EPISODES = 500
@@ -251,7 +251,7 @@ def _per_tyre(predictor: Any, x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray,
     return predictor.predict_low(x, r), predictor.predict_loss(x, r)
 
 
-def _uncalibrated_per_tyre(model: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def uncalibrated_per_tyre(model: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The one wheel the 5-class model names, as a low-tyre set, with its deflation."""
     label = model.predict(x)
     low = np.zeros((len(x), 4), dtype=bool)
@@ -268,7 +268,7 @@ def score_calibrated(calibrated: Any, model: Any, data: Dataset, seed: int = 0) 
     predictors = {"calibrated model": _per_tyre(calibrated, x, r)}
     if getattr(calibrated, "baseline_", None) is not None:
         predictors["calibrated baseline"] = _per_tyre(calibrated.baseline_, x, r)
-    predictors["uncalibrated model"] = _uncalibrated_per_tyre(model, x)
+    predictors["uncalibrated model"] = uncalibrated_per_tyre(model, x)
     classes = data.arrays["vehicle_class"]
     out: dict[str, Any] = {"path": data.path, "n": len(x)}
     out["scores"] = {name: tyre_scores(loss, low, est) for name, (low, est) in predictors.items()}
@@ -281,12 +281,10 @@ def score_calibrated(calibrated: Any, model: Any, data: Dataset, seed: int = 0) 
     }
 
     def detection(low: np.ndarray) -> float:
-        s = tyre_scores(loss, low)
-        big = [s["one_tyre"][b] for b in ("20-30", "30+")]
-        return sum((b["right_tyre"] or 0) * b["n"] for b in big) / max(sum(b["n"] for b in big), 1)
+        return right_tyre_rate(tyre_scores(loss, low))
 
     base_low = predictors["calibrated model"][0]
-    healthy = ~(loss >= 10.0).any(axis=1)
+    healthy = healthy_drives(loss)
 
     def false_alarms(low: np.ndarray) -> float:
         return float(low[healthy].any(axis=1).mean())
