@@ -174,3 +174,35 @@ def state_space(
     # y = C [q, q'] + D_z z_r + D_v z_r'. D_v is non-zero only for wheel_acc with tyre
     # damping: that output keeps an explicit road-velocity feedthrough.
     return StateSpace(A2, B2, C @ P, C @ Q + D[:, :4], inputs, tuple(outputs), D_vel=D[:, 4:])
+
+
+def transfer_function(ss: StateSpace, f_hz: np.ndarray) -> np.ndarray:
+    """Continuous transfer function ``H(j 2 pi f)`` of ``ss``, shape (nf, p, m).
+
+    ``H(s) = C (s I - A)^-1 B + D + s D_vel`` is evaluated from the modal partial
+    fractions ``sum_r (C v_r)(w_r B) / (s - lambda_r)`` of ``A = V diag(lambda)
+    V^-1`` (``w_r`` the rows of ``V^-1``): one matrix product of the (nf, n)
+    scalar responses ``1 / (s - lambda_r)`` with the residue matrices, instead of
+    one linear solve per frequency.
+
+    Parameters
+    ----------
+    ss : StateSpace
+        The system, with any input realisation.
+    f_hz : ndarray, shape (nf,)
+        Frequencies (Hz).
+
+    Returns
+    -------
+    ndarray, shape (nf, p, m), complex
+        Outputs per unit input (for ``inputs="road_disp"``: m/s^2 or m per m of
+        road height).
+    """
+    lam, vec = np.linalg.eig(ss.A)
+    p, m = ss.C.shape[0], ss.B.shape[1]
+    residues = np.einsum("pr,rm->rpm", ss.C @ vec, np.linalg.solve(vec, ss.B)).reshape(-1, p * m)
+    s = 2j * np.pi * np.asarray(f_hz, dtype=float)[:, None]
+    h = ((1.0 / (s - lam[None, :])) @ residues).reshape(-1, p, m) + ss.D[None]
+    if ss.D_vel is not None:
+        h += s[:, :, None] * ss.D_vel[None]
+    return h

@@ -44,7 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
-from generator.model import StateSpace, state_space
+from generator.model import StateSpace, state_space, transfer_function
+from generator.nonlinear import DamperSpec, correction
 from generator.params import ParameterError, VehicleParams
 from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights, unit_phasors
 
@@ -164,38 +165,6 @@ def run(
     return y[0] if single else y
 
 
-def transfer_function(ss: StateSpace, f_hz: np.ndarray) -> np.ndarray:
-    """Continuous transfer function ``H(j 2 pi f)`` of ``ss``, shape (nf, p, m).
-
-    ``H(s) = C (s I - A)^-1 B + D + s D_vel`` is evaluated from the modal partial
-    fractions ``sum_r (C v_r)(w_r B) / (s - lambda_r)`` of ``A = V diag(lambda)
-    V^-1`` (``w_r`` the rows of ``V^-1``): one matrix product of the (nf, n)
-    scalar responses ``1 / (s - lambda_r)`` with the residue matrices, instead of
-    one linear solve per frequency.
-
-    Parameters
-    ----------
-    ss : StateSpace
-        The system, with any input realisation.
-    f_hz : ndarray, shape (nf,)
-        Frequencies (Hz).
-
-    Returns
-    -------
-    ndarray, shape (nf, p, m), complex
-        Outputs per unit input (for ``inputs="road_disp"``: m/s^2 or m per m of
-        road height).
-    """
-    lam, vec = np.linalg.eig(ss.A)
-    p, m = ss.C.shape[0], ss.B.shape[1]
-    residues = np.einsum("pr,rm->rpm", ss.C @ vec, np.linalg.solve(vec, ss.B)).reshape(-1, p * m)
-    s = 2j * np.pi * np.asarray(f_hz, dtype=float)[:, None]
-    h = ((1.0 / (s - lam[None, :])) @ residues).reshape(-1, p, m) + ss.D[None]
-    if ss.D_vel is not None:
-        h += s[:, :, None] * ss.D_vel[None]
-    return h
-
-
 MAX_NOISE = 10.0
 """Largest sensor noise (-, a fraction of each channel's RMS): beyond ten times the
 signal a record holds nothing to identify (and at 1e308 it would overflow to NaN)."""
@@ -220,12 +189,32 @@ class SensorSpec:
         f_c / (1 + j f / f_c)`` (Hz); 0 (the default) makes them flat down to DC.
         Piezoelectric accelerometers like the paper's roll off near 0.5 Hz
         (``shared/reference/facts.md``), next to the body modes.
+    noise_mps2 : float
+        Additive white noise of fixed level, standard deviation (m/s^2), on top
+        of ``noise``: a sensor's own noise floor does not scale with the road.
+    drift_mps2 : float
+        1/f (flicker) drift of the conditioning electronics, its RMS over the
+        record's band from ``1 / T`` to the Nyquist frequency (m/s^2): equal
+        power per octave, so most of it sits at the lowest frequencies.
+    lsb_mps2 : float
+        ADC resolution, one least-significant bit (m/s^2); 0: not quantised.
+        A 16-bit converter over +-20 g has an LSB of 6e-3 m/s^2.
+    full_scale_mps2 : float
+        The sensor's range: readings clip at +- this (m/s^2); infinite: never.
+
+    Noise, drift, clipping and quantisation are applied in that order, after
+    the gain and the AC coupling. With all four at their defaults a drive is bit
+    for bit what it was before they existed.
     """
 
     fs_hz: float = 200.0
     noise: float = 0.0
     gain: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     highpass_hz: float = 0.0
+    noise_mps2: float = 0.0
+    drift_mps2: float = 0.0
+    lsb_mps2: float = 0.0
+    full_scale_mps2: float = float("inf")
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fs_hz) and self.fs_hz > 0):
@@ -242,6 +231,43 @@ class SensorSpec:
                 f"highpass_hz must lie in [0, fs_hz / 2) (0: sensors flat to DC), got "
                 f"{self.highpass_hz} at fs_hz {self.fs_hz}"
             )
+        for name in ("noise_mps2", "drift_mps2", "lsb_mps2"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ParameterError(f"{name} must be finite and >= 0 (m/s^2), got {value}")
+        if not self.full_scale_mps2 > max(self.lsb_mps2, 0.0):  # NaN fails too
+            raise ParameterError(
+                f"full_scale_mps2 must exceed lsb_mps2 ({self.lsb_mps2:g} m/s^2), got "
+                f"{self.full_scale_mps2}"
+            )
+
+    def adds_spectra(self) -> bool:
+        """Whether noise or drift spectra are added to the measured signal."""
+        return self.noise > 0 or self.noise_mps2 > 0 or self.drift_mps2 > 0
+
+    def add_spectra(self, rng: np.random.Generator, measured: np.ndarray, n: int) -> None:
+        """Add the relative and absolute noise and the drift to real-FFT spectra, in place.
+
+        ``measured`` has shape (drives, 4, n // 2 + 1), ``irfft`` scaling. Each
+        part draws its phases only when it is switched on, so a sensor without it
+        leaves the random stream of everything after it unchanged.
+        """
+        if self.noise > 0:
+            measured += _noise_spectra(rng, measured, self.noise, n)
+        if self.noise_mps2 > 0:
+            measured += _coloured_spectra(rng, measured.shape, n, self.noise_mps2, 0.0)
+        if self.drift_mps2 > 0:
+            measured += _coloured_spectra(rng, measured.shape, n, self.drift_mps2, -0.5)
+
+    def digitise(self, acc: np.ndarray) -> np.ndarray:
+        """Clip at the full scale, then round to the ADC's steps (m/s^2), in place."""
+        if np.isfinite(self.full_scale_mps2):
+            np.clip(acc, -self.full_scale_mps2, self.full_scale_mps2, out=acc)
+        if self.lsb_mps2 > 0:
+            acc /= self.lsb_mps2
+            np.rint(acc, out=acc)
+            acc *= self.lsb_mps2
+        return acc
 
     def response(self, f_hz: np.ndarray) -> np.ndarray:
         """Complex frequency response of the four sensors (-): gain times AC coupling.
@@ -294,6 +320,7 @@ class Drive:
 
 
 _CHUNK = 32  # drives per vectorised block: bounds memory at 60 s / 200 Hz to ~30 MB
+_NONLINEAR_CHUNK = 128  # drives integrated together: ~300 MB of road at 60 s / 200 Hz
 
 MAX_DRIVE_SAMPLES = 2**21
 """Most samples per drive (about 2.9 h at 200 Hz; its transfer function over the
@@ -320,6 +347,24 @@ def _noise_spectra(
     return out
 
 
+def _coloured_spectra(
+    rng: np.random.Generator, shape: tuple[int, ...], n: int, rms: float, slope: float
+) -> np.ndarray:
+    """Real-FFT spectra of random-phase noise with amplitude ``f ** slope``, RMS ``rms``.
+
+    ``slope`` 0 is white noise, -0.5 a 1/f power spectrum. The RMS is that of
+    the bins from the first harmonic to below the Nyquist frequency (the DC and
+    Nyquist bins stay empty), by Parseval: ``rms^2 = 2 sum |Y_k|^2 / n^2``.
+    """
+    k = np.arange(shape[-1], dtype=float)
+    amp = np.zeros(shape[-1])
+    amp[1:] = k[1:] ** slope
+    if n % 2 == 0:
+        amp[-1] = 0.0
+    amp *= rms * n / np.sqrt(2.0 * np.sum(amp**2))
+    return unit_phasors(rng, shape) * amp
+
+
 def _rng(seed: int | np.random.Generator) -> np.random.Generator:
     return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
@@ -330,6 +375,7 @@ def simulate_drives(
     *,
     road: RoadSpec | None = None,
     sensors: SensorSpec | None = None,
+    dampers: DamperSpec | None = None,
     duration_s: float = 60.0,
     outputs: tuple[str, ...] = (),
     keep_road: bool = False,
@@ -347,6 +393,11 @@ def simulate_drives(
         Road class and speed (class B at 40 km/h by default).
     sensors : SensorSpec, optional
         Sample rate, noise, gains and AC coupling (200 Hz, ideal sensors by default).
+    dampers : DamperSpec, optional
+        Nonlinear dampers and tyre lift-off (linear by default). A nonlinear car
+        is the exact linear response plus the departure integrated in time by
+        :func:`generator.nonlinear.correction`, about 100x slower; a linear one
+        takes the exact spectral path alone.
     duration_s : float
         Length of each drive (s).
     outputs : tuple of str
@@ -384,14 +435,20 @@ def simulate_drives(
     # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
     g = np.matmul(h, weights).transpose(2, 1, 0)  # (2, p, nf)
     response = sensors.response(f)
+    nonlinear = dampers is not None and not dampers.linear
+    chunk = _NONLINEAR_CHUNK if nonlinear else _CHUNK
     drives = []
-    for first in range(0, n_drives, _CHUNK):
-        phasors = draw_phasors(rng, min(_CHUNK, n_drives - first), n)
+    for first in range(0, n_drives, chunk):
+        phasors = draw_phasors(rng, min(chunk, n_drives - first), n)
         spectra = g[0] * phasors[:, 0, None] + g[1] * phasors[:, 1, None]  # (chunk, p, nf)
+        if nonlinear:
+            road_spectra = np.einsum("fji,bif->bjf", weights, phasors)
+            departure = correction(params, dampers, road_spectra, n, sensors.fs_hz, outputs=names)
+            spectra += np.fft.rfft(departure, axis=-1)
         measured = spectra[:, :4] * response
-        if sensors.noise > 0:
-            measured += _noise_spectra(rng, measured, sensors.noise, n)
-        acc = np.fft.irfft(measured, n=n, axis=-1)
+        if sensors.adds_spectra():
+            sensors.add_spectra(rng, measured, n)
+        acc = sensors.digitise(np.fft.irfft(measured, n=n, axis=-1))
         model = np.fft.irfft(spectra, n=n, axis=-1) if outputs else None
         z = road_profiles(weights, phasors, n, sensors.fs_hz)[0] if keep_road else None
         for k in range(acc.shape[0]):
