@@ -63,6 +63,7 @@ from generator.dataset import (
 )
 from generator.env import ACC_BOUND, check_feature_window
 from generator.fleet import VEHICLE_CLASSES, draw_car
+from generator.nonlinear import DamperSpec, equivalent_linear
 from generator.params import CORNERS, ParameterError, VehicleParams
 from generator.road import ISO8608_GD_N0_M3, RoadSpec
 from generator.scenario import FAULT_CLASSES, with_payload
@@ -109,6 +110,19 @@ class FleetRanges:
         Each sensor's gain error, +- this (%), fixed per car (the same sensors).
     sensor_highpass_hz : float
         Corner of the sensors' AC coupling (Hz; 0: flat to DC).
+    rebound_ratio, knee_mps, blowoff_slope : (float, float)
+        The car's dampers (:class:`generator.nonlinear.DamperSpec`), drawn per car;
+        the defaults are the linear damper. A nonlinear car's drives take its
+        equivalent-linear car on each drive's road
+        (:func:`generator.nonlinear.equivalent_linear`): the dampers soften as
+        the road gets rougher or the car faster, between references and tests too.
+    noise_mps2, drift_mps2 : (float, float)
+        The sensors' own noise floor and 1/f drift (m/s^2, RMS), drawn per drive.
+    lsb_mps2, full_scale_mps2 : float
+        The sensors' ADC step and range (m/s^2).
+
+    Each of the last group is drawn only when its range is not its default, so a
+    fleet without them is bit for bit the fleet before they existed.
     """
 
     classes: tuple[str, ...] = tuple(VEHICLE_CLASSES)
@@ -124,8 +138,27 @@ class FleetRanges:
     noise: tuple[float, float] = (0.005, 0.03)
     gain_error_pct: float = 3.0
     sensor_highpass_hz: float = 0.0
+    rebound_ratio: tuple[float, float] = (1.0, 1.0)
+    knee_mps: tuple[float, float] = (float("inf"), float("inf"))
+    blowoff_slope: tuple[float, float] = (1.0, 1.0)
+    noise_mps2: tuple[float, float] = (0.0, 0.0)
+    drift_mps2: tuple[float, float] = (0.0, 0.0)
+    lsb_mps2: float = 0.0
+    full_scale_mps2: float = float("inf")
 
     def __post_init__(self) -> None:
+        for name in ("rebound_ratio", "knee_mps", "blowoff_slope", "noise_mps2", "drift_mps2"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ParameterError(f"{name} must satisfy low <= high, got {(lo, hi)}")
+        DamperSpec(self.rebound_ratio[0], self.knee_mps[0], self.blowoff_slope[0])
+        DamperSpec(self.rebound_ratio[1], self.knee_mps[1], self.blowoff_slope[1])
+        SensorSpec(
+            noise_mps2=self.noise_mps2[1],
+            drift_mps2=self.drift_mps2[1],
+            lsb_mps2=self.lsb_mps2,
+            full_scale_mps2=self.full_scale_mps2,
+        )
         unknown = [c for c in self.classes if c not in VEHICLE_CLASSES]
         if unknown or not self.classes:
             raise ParameterError(
@@ -203,6 +236,14 @@ class Drive:
     speed_kmh: float
     road_class: str
     noise: float
+    noise_mps2: float = 0.0
+    drift_mps2: float = 0.0
+
+
+def _uniform(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
+    """A uniform draw from ``lo_hi``; a degenerate range takes its value without a draw."""
+    lo, hi = lo_hi
+    return float(lo) if lo == hi else float(rng.uniform(lo, hi))
 
 
 def _drive(rng: np.random.Generator, r: FleetRanges, tyres: tuple[float, ...]) -> Drive:
@@ -212,6 +253,8 @@ def _drive(rng: np.random.Generator, r: FleetRanges, tyres: tuple[float, ...]) -
         speed_kmh=float(rng.uniform(*r.speed_kmh)),
         road_class=str(r.road_classes[int(rng.integers(len(r.road_classes)))]).upper(),
         noise=float(rng.uniform(*r.noise)),
+        noise_mps2=_uniform(rng, r.noise_mps2),
+        drift_mps2=_uniform(rng, r.drift_mps2),
     )
 
 
@@ -246,12 +289,15 @@ class CalibratedCar:
         Its sensors' gains (-).
     reset_pct : ndarray, shape (4,)
         Each tyre's loss against placard at the reset (%).
+    dampers : DamperSpec
+        Its dampers' characteristic (linear by default).
     """
 
     vehicle_class: str
     params: VehicleParams
     gain: tuple[float, ...]
     reset_pct: np.ndarray
+    dampers: DamperSpec = field(default_factory=DamperSpec)
 
     @classmethod
     def draw(cls, rng: np.random.Generator, r: FleetRanges) -> CalibratedCar:
@@ -261,20 +307,32 @@ class CalibratedCar:
         spread = r.gain_error_pct / 100
         gain = tuple(float(g) for g in rng.uniform(1 - spread, 1 + spread, 4))
         reset = rng.uniform(-r.reset_scatter_pct, r.reset_scatter_pct, 4)
-        return cls(vehicle_class, params, gain, reset)
+        dampers = DamperSpec(
+            rebound_ratio=_uniform(rng, r.rebound_ratio),
+            knee_mps=_uniform(rng, r.knee_mps),
+            blowoff_slope=_uniform(rng, r.blowoff_slope),
+        )
+        return cls(vehicle_class, params, gain, reset, dampers)
 
     def acc(self, drive: Drive, config: CalibratedConfig, rng: np.random.Generator) -> np.ndarray:
         """Body accelerations of one drive (float32, m/s^2, as the environments give them)."""
         params = with_payload(
             self.params.replace(deflation_pct=drive.tyre_deflation_pct), drive.payload_kg
         )
+        r = config.ranges
         sensors = SensorSpec(
             fs_hz=config.fs_hz,
             noise=drive.noise,
             gain=self.gain,
-            highpass_hz=config.ranges.sensor_highpass_hz,
+            highpass_hz=r.sensor_highpass_hz,
+            noise_mps2=drive.noise_mps2,
+            drift_mps2=drive.drift_mps2,
+            lsb_mps2=r.lsb_mps2,
+            full_scale_mps2=r.full_scale_mps2,
         )
         road = RoadSpec(road_class=drive.road_class, speed_kmh=drive.speed_kmh)
+        # The damper rates' RMS needs no finer frequency grid than a 10 s drive's.
+        params = equivalent_linear(params, self.dampers, road, config.fs_hz, duration_s=10.0)
         acc = simulate_drives(
             params, 1, road=road, sensors=sensors, duration_s=config.duration_s, seed=rng
         )[0].acc
