@@ -11,6 +11,7 @@ import gymnasium
 from generator import presets
 from generator.modal import LABELS, Mode, modal_analysis, modes_by_label
 from generator.model import matrices, state_space
+from generator.nonlinear import DamperSpec, equivalent_linear
 from generator.params import CORNERS, MagicFormulaPressureLaw, ParameterError, VehicleParams
 from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights
 from generator.simulate import Drive, SensorSpec, discretise, run, simulate_drive, simulate_drives
@@ -24,6 +25,7 @@ gymnasium.register(id="TyreFault-v1", entry_point="generator.calibrated_env:Tyre
 __all__ = [
     "CORNERS",
     "LABELS",
+    "DamperSpec",
     "Drive",
     "MagicFormulaPressureLaw",
     "Mode",
@@ -33,6 +35,7 @@ __all__ = [
     "VehicleParams",
     "discretise",
     "draw_phasors",
+    "equivalent_linear",
     "matrices",
     "modal_analysis",
     "modes_by_label",
