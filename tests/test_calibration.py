@@ -16,6 +16,7 @@ from generator.calibration import (
     draw_test_losses,
     generate_calibrated,
     labels,
+    run_cars,
 )
 from generator.dataset import load
 from generator.fleet import VEHICLE_CLASSES, draw_car
@@ -365,3 +366,26 @@ def test_the_calibrated_scorecard_scores_three_predictors_and_plots_them(reduced
     assert result["scores"]["calibrated model"] == own
     png = plot_tyre_scores(result["scores"], tmp_path / "scores.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_realistic_effects_switched_off_leave_the_fleet_as_it_was_and_on_change_it():
+    def features(**ranges):
+        config = CalibratedConfig(episodes=2, seed=6000, ranges=FleetRanges(**ranges))
+        return run_cars(config, 0, 1)["features"]
+
+    plain = features()
+    off = features(
+        rebound_ratio=(1.0, 1.0), noise_mps2=(0.0, 0.0), lsb_mps2=0.0, full_scale_mps2=np.inf
+    )
+    np.testing.assert_array_equal(plain, off)
+    dampers = features(rebound_ratio=(1.0, 2.0), knee_mps=(0.1, 0.3), blowoff_slope=(0.3, 0.6))
+    assert np.nanmax(np.abs(dampers - plain)) > 0
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"rebound_ratio": (2.0, 1.0)}, {"knee_mps": (0.0, 0.1)}, {"drift_mps2": (0.0, -1.0)}],
+)
+def test_bad_effect_ranges_are_refused(change):
+    with pytest.raises(ParameterError):
+        FleetRanges(**change)
