@@ -53,6 +53,7 @@ from common.cli import (
 from common.errors import ProjectError
 from common.io import atomic_write_bytes
 from common.workers import keep_freed_memory
+from features.preprocess import BodyGeometry
 from features.recording import CHANNELS
 from features.vector import SCHEMA
 from generator.dataset import code_fingerprint, load
@@ -208,6 +209,7 @@ def read_options(args: argparse.Namespace) -> dict[str, Any]:
         "units": args.units,
         "scale": args.scale_factors,
         "sensor_highpass_hz": args.sensor_highpass_hz,
+        "sensor_offsets_m": args.sensor_offsets_m,
     }
 
 
@@ -278,6 +280,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="CSV mode: " + SENSOR_HIGHPASS_HELP + CORRECTED,
     )
     parser.add_argument(
+        "--sensor-positions",
+        help="CSV mode: where the sensors sat, forward/inboard of each wheel centre (m), "
+        "e.g. fl=0.1/0.3,fr=0.1/0.3,rl=-0.2/0.25,rr=-0.2/0.25 (default: above the wheels)",
+    )
+    parser.add_argument(
         "--reference",
         nargs="+",
         help="healthy reference drives of the car (CSV, at least 2 minutes in all): "
@@ -319,12 +326,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name, factor in args.scale_factors.items():
         if not (np.isfinite(factor) and factor != 0):
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
+    args.sensor_offsets_m = (
+        sensor_positions(args.sensor_positions) if args.sensor_positions else None
+    )
     if not (args.csv or args.save_profile):
         csv_only = {
             "--units": args.units != "m/s2",
             "--fs": args.fs is not None,
             "--scale": bool(args.scale),
             "--sensor-highpass-hz": args.sensor_highpass_hz > 0,
+            "--sensor-positions": bool(args.sensor_positions),
             "--baseline": args.baseline,
             "--modes": args.modes,
         }
@@ -337,6 +348,34 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         if not args.data:
             output_folder(args.cache_dir, "--cache-dir")
     return args
+
+
+def sensor_positions(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``--sensor-positions``: ``fl=DX/DY,...`` for all four corners, to (dx, dy) tuples (m)."""
+    offsets: dict[str, tuple[float, float]] = {}
+    for item in text.split(","):
+        name, _, value = item.partition("=")
+        parts = value.split("/")
+        try:
+            dx, dy = (float(v) for v in parts)
+        except ValueError:
+            raise UsageError(
+                f"--sensor-positions: {item!r} is not CORNER=FORWARD/INBOARD in metres"
+            ) from None
+        if name.strip() not in CHANNELS or not (np.isfinite(dx) and np.isfinite(dy)):
+            raise UsageError(f"--sensor-positions: {item!r} is not CORNER=FORWARD/INBOARD")
+        offsets[name.strip()] = (dx, dy)
+    missing = [c for c in CHANNELS if c not in offsets]
+    if missing:
+        raise UsageError(f"--sensor-positions: no position for {', '.join(missing)}")
+    try:
+        BodyGeometry(
+            sensor_dx_m=tuple(offsets[c][0] for c in CHANNELS),  # type: ignore[arg-type]
+            sensor_dy_m=tuple(offsets[c][1] for c in CHANNELS),  # type: ignore[arg-type]
+        )
+    except ProjectError as exc:
+        raise UsageError(f"--sensor-positions: {exc}") from None
+    return tuple(offsets[c][0] for c in CHANNELS), tuple(offsets[c][1] for c in CHANNELS)
 
 
 def main(argv: list[str] | None = None) -> int:

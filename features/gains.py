@@ -66,7 +66,7 @@ def relative_gains(y: np.ndarray, geometry: BodyGeometry | None = None) -> np.nd
     if not eigenvalues[1] > 0 or eigenvalues[0] > MAX_NULL_RATIO * eigenvalues[1]:
         return None
     with np.errstate(divide="ignore"):
-        gains = (geometry or BodyGeometry()).warp() / vectors[:, 0]
+        gains = (geometry or BodyGeometry()).rigid_constraint() / vectors[:, 0]
     gains *= np.sign(np.sum(gains))
     if not np.all(np.isfinite(gains)) or np.any(gains <= 0):
         return None

@@ -271,12 +271,18 @@ def identify(
     rigid = rigid_band_index(bands, acc.shape[1])
     calibrate = self_calibrate and rigid is not None
     gains = relative_gains(signals[rigid], geometry) if calibrate else None
+    detrended = acc
     if gains is not None:
         signals = [y / gains for y in signals]
+        detrended = acc / gains
+    if acc.shape[1] == 4 and not geometry.sensors_on_corners:
+        # Everything downstream (mode shapes, labels, axle forces) reads the corners.
+        to_corners = geometry.sensor_to_corners().T
+        signals = [y @ to_corners for y in signals]
+        detrended = detrended @ to_corners
     results = tuple(
         _identify_band(y, method, band, criteria, geometry)
         for y, band in zip(signals, bands, strict=True)
     )
     modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))
-    detrended = acc if gains is None else acc / gains
     return Identification(method, float(fs_hz), modes, results, detrended, gains)

@@ -54,6 +54,13 @@ class BodyGeometry:
         Distances from the centre of gravity to the axles (m).
     half_track_front_m, half_track_rear_m : float
         Half track widths (m).
+    sensor_dx_m, sensor_dy_m : 4-tuple of float
+        Where the four accelerometers sit, fl, fr, rl, rr: forward of and inboard
+        of their wheel centre (m); zero (the default) puts them on the corners.
+        Any four positions not on one line will do: the records are mapped to the
+        corners by the rigid body's motion (:meth:`sensor_to_corners`) after the
+        gains are estimated from the rigid-body constraint at the sensors
+        (:meth:`rigid_constraint`).
     """
 
     sprung_mass_kg: float = 1598.0
@@ -63,11 +70,65 @@ class BodyGeometry:
     cg_to_rear_m: float = 1.4
     half_track_front_m: float = 0.7
     half_track_rear_m: float = 0.7
+    sensor_dx_m: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    sensor_dy_m: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        offsets = np.array([self.sensor_dx_m, self.sensor_dy_m], dtype=float)
+        if offsets.shape != (2, 4) or not np.all(np.isfinite(offsets)):
+            raise IdentificationError(
+                "sensor positions need 4 finite forward and 4 inboard offsets (m), got "
+                f"{self.sensor_dx_m} and {self.sensor_dy_m}"
+            )
+        if np.linalg.matrix_rank(self.sensor_matrix(), tol=1e-6) < 3:
+            raise IdentificationError(
+                "the four sensors lie on one line: their records cannot separate heave, "
+                "pitch and roll"
+            )
 
     @classmethod
     def of(cls, vehicle: object) -> BodyGeometry:
-        """The geometry of a vehicle with these fields (a :class:`generator.VehicleParams`)."""
-        return cls(**{f.name: getattr(vehicle, f.name) for f in fields(cls)})
+        """The geometry of a vehicle (:class:`generator.VehicleParams`), sensors on its corners."""
+        return cls(
+            **{f.name: getattr(vehicle, f.name) for f in fields(cls) if hasattr(vehicle, f.name)}
+        )
+
+    @property
+    def sensors_on_corners(self) -> bool:
+        """Whether the sensors sit on the wheel centres' corners."""
+        return not any(self.sensor_dx_m) and not any(self.sensor_dy_m)
+
+    def sensor_matrix(self) -> np.ndarray:
+        """Like :meth:`corner_matrix`, at the sensors: their heights from heave, pitch, roll."""
+        g = self.corner_matrix()
+        g[:, 1] -= np.asarray(self.sensor_dx_m, dtype=float)
+        g[:, 2] -= np.sign(g[:, 2]) * np.asarray(self.sensor_dy_m, dtype=float)
+        return g
+
+    def sensor_to_corners(self) -> np.ndarray:
+        """``T`` (4 x 4): the corners' accelerations from the sensors'.
+
+        The rigid-body part moves by ``G pinv(G_s)`` (:meth:`corner_matrix`,
+        :meth:`sensor_matrix`); the one pattern a rigid body cannot make (noise,
+        body flexure) is carried from the sensors' to the corners' (:meth:`warp`),
+        unit vector to unit vector, so that ``T`` is invertible and the identity
+        for sensors on the corners.
+        """
+        to_corners = self.corner_matrix() @ np.linalg.pinv(self.sensor_matrix())
+        warp, constraint = self.warp(), self.rigid_constraint()
+        unit = np.outer(warp / np.linalg.norm(warp), constraint / np.linalg.norm(constraint))
+        return to_corners + unit
+
+    def rigid_constraint(self) -> np.ndarray:
+        """The sensor pattern a rigid body cannot move in: :meth:`warp` on the corners.
+
+        Elsewhere the null vector of :meth:`sensor_matrix`'s transpose, signed and
+        scaled like :meth:`warp` (its first entry positive, mean magnitude 1).
+        """
+        if self.sensors_on_corners:
+            return self.warp()
+        null = np.linalg.svd(self.sensor_matrix().T)[2][-1]
+        return null * np.sign(null[0]) / np.mean(np.abs(null))
 
     def corner_matrix(self) -> np.ndarray:
         """``G`` (4 x 3, m/m and m/rad): corner heights from heave, pitch and roll."""

@@ -38,7 +38,7 @@ from scipy.signal import resample_poly
 
 from common.io import atomic_path, existing_file
 from features.errors import IdentificationError, RecordingError
-from features.preprocess import rate_fits_bands, rational_ratio, undo_ac_coupling
+from features.preprocess import BodyGeometry, rate_fits_bands, rational_ratio, undo_ac_coupling
 
 CHANNELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 MIN_DURATION_S = 28.0
@@ -79,12 +79,24 @@ class Recording:
         Where the data came from (a file name, or ``"<memory>"``).
     warnings : tuple of str
         What the reader repaired or found suspicious.
+    sensor_offsets_m : (4-tuple, 4-tuple) or None
+        Where the sensors sat: forward of and inboard of each wheel centre, fl,
+        fr, rl, rr (m); None: on the corners above the wheels
+        (:class:`features.preprocess.BodyGeometry`).
     """
 
     acc: np.ndarray
     fs_hz: float
     source: str = "<memory>"
     warnings: tuple[str, ...] = ()
+    sensor_offsets_m: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+
+    def geometry(self) -> BodyGeometry | None:
+        """The body geometry with these sensor positions; None on the corners."""
+        if self.sensor_offsets_m is None:
+            return None
+        dx, dy = self.sensor_offsets_m
+        return BodyGeometry(sensor_dx_m=tuple(dx), sensor_dy_m=tuple(dy))  # type: ignore[arg-type]
 
     @property
     def duration_s(self) -> float:

@@ -37,8 +37,77 @@ from generator.params import ParameterError
 N0_CYCLES_PER_M = 0.1
 ISO8608_GD_N0_M3: dict[str, float] = {cls: 16e-6 * 4.0**k for k, cls in enumerate("ABCDEFGH")}
 """Geometric mean of each ISO 8608 class, ``G_d(n0)`` (m^3): A 16e-6 ... H 262144e-6."""
+COHERENCE_MODELS = ("ammon", "exponential")
+"""Shapes of the left/right coherency (:class:`RoadSpec`)."""
 BAND_EDGE_RTOL = 1e-9
 """Relative tolerance of the profile band's edges (-)."""
+
+
+@dataclass(frozen=True)
+class RoadEvent:
+    """A discrete obstacle: a pothole (``depth_m < 0``) or a bump, such as a joint.
+
+    The tyres see a raised-cosine profile ``depth_m (1 - cos(2 pi x / length_m)) / 2``
+    over ``0 <= x <= length_m``; the front tyre on ``side`` reaches it at
+    ``time_s`` and the rear one a wheelbase later. The tyre's enveloping of
+    obstacles shorter than its contact patch is not modelled.
+
+    Parameters
+    ----------
+    time_s : float
+        When the front axle reaches the obstacle, from the start of the drive (s).
+    depth_m : float
+        Height of the obstacle (m): negative for a pothole (3 cm deep: -0.03).
+    length_m : float
+        Its length along the road (m).
+    side : {"left", "right", "both"}
+        Which track it lies on; "both" spans the lane (a joint).
+    """
+
+    time_s: float
+    depth_m: float = -0.03
+    length_m: float = 0.5
+    side: str = "left"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.time_s) and self.time_s >= 0):
+            raise ParameterError(f"an event's time_s must be >= 0, got {self.time_s}")
+        if not (np.isfinite(self.depth_m) and 0 < abs(self.depth_m) <= 0.2):
+            raise ParameterError(
+                f"an event's depth_m must be non-zero, |depth| <= 0.2 m, got {self.depth_m}"
+            )
+        if not (np.isfinite(self.length_m) and 0.01 <= self.length_m <= 10):
+            raise ParameterError(
+                f"an event's length_m must lie in [0.01, 10] m, got {self.length_m}"
+            )
+        if self.side not in ("left", "right", "both"):
+            raise ParameterError(f"an event's side must be left, right or both, got {self.side!r}")
+
+    def spectra(
+        self, n_samples: int, fs_hz: float, speed_mps: float, wheelbase_m: float
+    ) -> np.ndarray:
+        """Real-FFT spectra (``irfft`` scaling) of the event under fl, fr, rl, rr, (4, nf).
+
+        The Fourier coefficients of the profile, periodic over the drive, at the
+        harmonics below the Nyquist frequency (as the random road has them),
+        integrated on 64 points of the raised cosine (exact to rounding: the
+        integrand is smooth and vanishes with its slope at both ends).
+        """
+        duration = self.length_m / speed_mps
+        tau = (np.arange(64) + 0.5) * duration / 64
+        shape = 0.5 * self.depth_m * (1.0 - np.cos(2 * np.pi * tau / duration))
+        f = np.fft.rfftfreq(n_samples, 1.0 / fs_hz)
+        # X_k = n c_k, c_k = (1 / T) int z(t) exp(-i w t) dt, T = n / fs.
+        front = (
+            fs_hz
+            * (duration / 64)
+            * (shape[None, :] * np.exp(-2j * np.pi * f[:, None] * tau[None, :])).sum(axis=1)
+        )
+        front *= np.exp(-2j * np.pi * f * self.time_s)
+        front[f >= fs_hz / 2] = 0.0
+        rear = front * np.exp(-2j * np.pi * f * wheelbase_m / speed_mps)
+        on = {"left": (1.0, 0.0), "right": (0.0, 1.0), "both": (1.0, 1.0)}[self.side]
+        return np.stack([on[0] * front, on[1] * front, on[0] * rear, on[1] * rear])
 
 
 @dataclass(frozen=True)
@@ -58,12 +127,22 @@ class RoadSpec:
         frequency and track width at which the coherency ``gamma``, the normalised
         cross-spectrum, is 0.5 (the magnitude-squared coherence that
         ``scipy.signal.coherence`` estimates is then ``gamma^2 = 0.25``).
+    coherence_model : {"ammon", "exponential"}
+        Shape of the coherency in ``x = n B / coherence_cycles``: ``"ammon"``
+        (default) the Ammon/Bormann-type ``1 / (1 + x^2)``, ``"exponential"``
+        ``2^-x`` (an exponential decay in wavenumber times track, with the same
+        half-coherency point but a slower fall: 0.25 against 0.2 at ``x = 2``,
+        0.0625 against 0.06 at 4, then far more coherence at short wavelengths).
+    events : tuple of RoadEvent
+        Discrete obstacles on the road, the same in every drive (none by default).
     """
 
     road_class: str = "B"
     speed_kmh: float = 40.0
     band_cycles_per_m: tuple[float, float] = (0.01, 10.0)
     coherence_cycles: float = 0.25
+    coherence_model: str = "ammon"
+    events: tuple[RoadEvent, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "road_class", str(self.road_class).upper())
@@ -78,6 +157,11 @@ class RoadSpec:
             raise ParameterError(f"band_cycles_per_m must satisfy 0 < lo < hi, got {(lo, hi)}")
         if not self.coherence_cycles > 0:  # NaN too; inf is fully coherent tracks
             raise ParameterError(f"coherence_cycles must be positive, got {self.coherence_cycles}")
+        if self.coherence_model not in COHERENCE_MODELS:
+            raise ParameterError(
+                f"coherence_model must be one of {', '.join(COHERENCE_MODELS)}, got "
+                f"{self.coherence_model!r}"
+            )
 
     @property
     def speed_mps(self) -> float:
@@ -99,7 +183,10 @@ class RoadSpec:
 
     def coherence(self, n_cycles_per_m: np.ndarray, track_m: float) -> np.ndarray:
         """Left/right coherence ``gamma(n)`` of two tracks ``track_m`` apart (-)."""
-        return 1.0 / (1.0 + (np.asarray(n_cycles_per_m) * track_m / self.coherence_cycles) ** 2)
+        x = np.asarray(n_cycles_per_m) * track_m / self.coherence_cycles
+        if self.coherence_model == "exponential":
+            return np.exp2(-x)
+        return 1.0 / (1.0 + x**2)
 
     def input_psd(self, f_hz: np.ndarray, wheelbase_m: float, track_m: float) -> np.ndarray:
         """Cross-spectral density matrix of the four road heights (m^2/Hz), shape (nf, 4, 4).

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
-from generator.model import StateSpace, state_space, transfer_function
+from generator.model import StateSpace, corner_geometry, state_space, transfer_function
 from generator.nonlinear import DamperSpec, correction
 from generator.params import ParameterError, VehicleParams
 from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights, unit_phasors
@@ -201,6 +201,10 @@ class SensorSpec:
         A 16-bit converter over +-20 g has an LSB of 6e-3 m/s^2.
     full_scale_mps2 : float
         The sensor's range: readings clip at +- this (m/s^2); infinite: never.
+    dx_m, dy_m : 4-tuple of float
+        Where the sensors sit, fl, fr, rl, rr: forward of and inboard of their
+        wheel centre (m); zero (the default) puts them on the corners above the
+        wheels, where the paper has them.
 
     Noise, drift, clipping and quantisation are applied in that order, after
     the gain and the AC coupling. With all four at their defaults a drive is bit
@@ -215,6 +219,8 @@ class SensorSpec:
     drift_mps2: float = 0.0
     lsb_mps2: float = 0.0
     full_scale_mps2: float = float("inf")
+    dx_m: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    dy_m: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fs_hz) and self.fs_hz > 0):
@@ -235,11 +241,31 @@ class SensorSpec:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ParameterError(f"{name} must be finite and >= 0 (m/s^2), got {value}")
+        for name in ("dx_m", "dy_m"):
+            value = getattr(self, name)
+            if len(value) != 4 or not all(np.isfinite(v) for v in value):
+                raise ParameterError(f"{name} needs 4 finite offsets (m), got {value}")
         if not self.full_scale_mps2 > max(self.lsb_mps2, 0.0):  # NaN fails too
             raise ParameterError(
                 f"full_scale_mps2 must exceed lsb_mps2 ({self.lsb_mps2:g} m/s^2), got "
                 f"{self.full_scale_mps2}"
             )
+
+    def placement(self, params: VehicleParams) -> np.ndarray | None:
+        """``T`` (4 x 4): the sensors' accelerations from the corners'; None on the corners.
+
+        The body is rigid, so a point ``(a, b)`` (rearward of the centre of mass and
+        to the left) moves with heave, pitch and roll as ``[1, a, b]``.
+        """
+        if not any(self.dx_m) and not any(self.dy_m):
+            return None
+        corners = corner_geometry(params)[:, :3]
+        sensors = corners.copy()
+        sensors[:, 1] -= np.asarray(self.dx_m, dtype=float)
+        sensors[:, 2] -= np.sign(corners[:, 2]) * np.asarray(self.dy_m, dtype=float)
+        if np.linalg.matrix_rank(sensors, tol=1e-6) < 3:
+            raise ParameterError("the four sensors lie on one line")
+        return sensors @ np.linalg.pinv(corners)
 
     def adds_spectra(self) -> bool:
         """Whether noise or drift spectra are added to the measured signal."""
@@ -435,22 +461,37 @@ def simulate_drives(
     # Output spectra per independent phasor set: Y = G[0] u_0 + G[1] u_1.
     g = np.matmul(h, weights).transpose(2, 1, 0)  # (2, p, nf)
     response = sensors.response(f)
+    placement = sensors.placement(params)
+    if road.events:  # the same obstacles in every drive: one spectrum, (4, nf)
+        bumps = sum(
+            e.spectra(n, sensors.fs_hz, road.speed_mps, params.wheelbase_m) for e in road.events
+        )
+        bump_response = np.einsum("fpm,mf->pf", h, bumps)
     nonlinear = dampers is not None and not dampers.linear
     chunk = _NONLINEAR_CHUNK if nonlinear else _CHUNK
     drives = []
     for first in range(0, n_drives, chunk):
         phasors = draw_phasors(rng, min(chunk, n_drives - first), n)
         spectra = g[0] * phasors[:, 0, None] + g[1] * phasors[:, 1, None]  # (chunk, p, nf)
+        if road.events:
+            spectra += bump_response
         if nonlinear:
             road_spectra = np.einsum("fji,bif->bjf", weights, phasors)
+            if road.events:
+                road_spectra += bumps
             departure = correction(params, dampers, road_spectra, n, sensors.fs_hz, outputs=names)
             spectra += np.fft.rfft(departure, axis=-1)
-        measured = spectra[:, :4] * response
+        measured = spectra[:, :4]
+        if placement is not None:  # where the sensors sit, then what they do
+            measured = np.einsum("ij,bjf->bif", placement, measured)
+        measured = measured * response
         if sensors.adds_spectra():
             sensors.add_spectra(rng, measured, n)
         acc = sensors.digitise(np.fft.irfft(measured, n=n, axis=-1))
         model = np.fft.irfft(spectra, n=n, axis=-1) if outputs else None
         z = road_profiles(weights, phasors, n, sensors.fs_hz)[0] if keep_road else None
+        if z is not None and road.events:
+            z += np.fft.irfft(bumps, n=n, axis=-1).T
         for k in range(acc.shape[0]):
             groups = {}
             if model is not None:

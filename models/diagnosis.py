@@ -13,10 +13,15 @@ agree with it, and the spread across windows is reported. Features far outside t
 distribution raise an out-of-distribution warning instead of a confident answer,
 and so does a sensor whose gain, checked against the rigid-body constraint of the
 body (:mod:`features.gains`), is off by more than :data:`GAIN_WARNING`.
+
+Discrete road events (potholes, joints) are found first
+(:func:`features.events.find_events`), reported in the warnings and left out:
+windows are laid over the stretches between them (:func:`clean_windows`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings as warnings_module
 from collections.abc import Mapping, Sequence
@@ -26,6 +31,7 @@ import numpy as np
 
 from features.analysis import Analysis, analyse
 from features.errors import FeaturesError, RecordingError
+from features.events import BEFORE_S, clean_segments, find_events
 from features.recording import CHANNELS, Recording, analysis_samples, read_recording
 from features.vector import SCHEMA, feature_vector
 from generator.scenario import FAULT_CLASSES
@@ -67,6 +73,40 @@ def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:
     count = -(-acc.shape[0] // n)
     starts = np.round(np.linspace(0, acc.shape[0] - n, count)).astype(int)
     return [acc[k : k + n] for k in starts]
+
+
+MIN_CLEAN_SHARE = 0.5
+"""A stretch between road events shorter than this share of a window is not analysed (-)."""
+
+
+def clean_windows(
+    acc: np.ndarray, fs_hz: float, window_s: float
+) -> tuple[list[np.ndarray], list[str]]:
+    """:func:`windows` of the stretches of ``acc`` between road events, and a warning per event.
+
+    A stretch shorter than :data:`MIN_CLEAN_SHARE` of a window is dropped; when
+    events leave no stretch that long, the whole record is analysed, with a
+    warning that its verdict includes them.
+    """
+    events = find_events(acc, fs_hz)
+    if not events:
+        return windows(acc, fs_hz, window_s), []
+    notes = [
+        f"road event (pothole, joint or kerb?) at {e.start_s + BEFORE_S:.1f} s, "
+        f"{e.peak_sigma:.0f} sigma: {e.end_s - e.start_s:.1f} s left out"
+        for e in events
+    ]
+    keep = [
+        (a, b)
+        for a, b in clean_segments(acc.shape[0], fs_hz, events)
+        if b - a >= MIN_CLEAN_SHARE * window_s * fs_hz
+    ]
+    if not keep:
+        return windows(acc, fs_hz, window_s), [
+            *notes,
+            "road events leave no stretch long enough to analyse: diagnosed with them in",
+        ]
+    return [w for a, b in keep for w in windows(acc[a:b], fs_hz, window_s)], notes
 
 
 def out_of_distribution(model: Any, features: np.ndarray) -> list[str]:
@@ -143,7 +183,10 @@ def window_features(
     warnings = list(recording.warnings)
     if resampled:
         warnings.append(resampled)
-    analyses = [analyse(w, fs) for w in windows(acc, fs, setup.duration_s)]
+    pieces, notes = clean_windows(acc, fs, setup.duration_s)
+    warnings.extend(notes)
+    geometry = recording.geometry()
+    analyses = [analyse(w, fs, geometry=geometry) for w in pieces]
     return analyses, np.array([feature_vector(a) for a in analyses]), warnings
 
 
@@ -333,12 +376,16 @@ FAULTY_REFERENCE_PCT = 25.0
 
 
 def _read(path: str | os.PathLike[str], options: Mapping[str, Any]) -> Recording:
-    return read_recording(
+    recording = read_recording(
         path,
         fs_hz=options.get("fs_hz"),
         units=options.get("units", "m/s2"),
         scale=dict(options.get("scale") or {}),
         sensor_highpass_hz=options.get("sensor_highpass_hz", 0.0),
+    )
+    offsets = options.get("sensor_offsets_m")
+    return (
+        recording if offsets is None else dataclasses.replace(recording, sensor_offsets_m=offsets)
     )
 
 
@@ -431,8 +478,16 @@ def build_profile(
         window_s=setup.duration_s,
         fs_hz=setup.fs_hz,
         model_fingerprint=fingerprint,
+        sensor_offsets_m=options.get("sensor_offsets_m"),
     )
     return profile, warnings
+
+
+def _offsets(offsets: Any) -> tuple[tuple[float, ...], ...]:
+    """Sensor offsets as plain floats, the corners as zeros, for comparison."""
+    if offsets is None:
+        return ((0.0,) * 4, (0.0,) * 4)
+    return tuple(tuple(float(v) for v in part) for part in offsets)
 
 
 def diagnose_files(
@@ -446,6 +501,7 @@ def diagnose_files(
     sensor_highpass_hz: float = 0.0,
     calibrated: Any = None,
     profile: CarProfile | None = None,
+    sensor_offsets_m: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
 ) -> list[dict[str, Any]]:
     """Diagnose every recording of ``paths``: one result dict per file, in order.
 
@@ -468,6 +524,11 @@ def diagnose_files(
         car's profile (:func:`build_profile`): each file is then diagnosed against
         the car's references (:func:`diagnose_calibrated`); without them, against
         the training fleet, with the :data:`UNCALIBRATED` warning.
+    sensor_offsets_m : (4-tuple, 4-tuple), optional
+        Where the sensors sat, forward of and inboard of each wheel centre (m,
+        fl, fr, rl, rr; :attr:`features.recording.Recording.sensor_offsets_m`).
+        None: on the corners. Positions far from the true ones show as sensor
+        gains off by more than :data:`GAIN_WARNING` (a warning).
 
     Returns
     -------
@@ -481,7 +542,16 @@ def diagnose_files(
         "units": units,
         "scale": scale,
         "sensor_highpass_hz": sensor_highpass_hz,
+        "sensor_offsets_m": sensor_offsets_m,
     }
+    moved = None
+    if profile is not None and sensor_offsets_m is None:
+        options["sensor_offsets_m"] = profile.sensor_offsets_m  # the references' sensors
+    elif profile is not None and _offsets(sensor_offsets_m) != _offsets(profile.sensor_offsets_m):
+        moved = (
+            "the sensor positions given differ from the references': the diagnosis compares "
+            "records of sensors in different places"
+        )
     trained_corner = TrainedSetup.from_config(model.config_).sensor_highpass_hz
     results = []
     for path in paths:
@@ -510,6 +580,8 @@ def diagnose_files(
                 }
             )
             continue
+        if moved:
+            result["warnings"].append(moved)
         if trained_corner and sensor_highpass_hz:
             result["warnings"].append(
                 f"the model was trained on sensors AC-coupled at {trained_corner:g} Hz, "

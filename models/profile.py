@@ -76,6 +76,9 @@ class CarProfile:
     model_fingerprint : str
         :func:`model_fingerprint` of the calibrated checkpoint.
     schema : FeatureSchema
+    sensor_offsets_m : (4-tuple, 4-tuple) or None
+        Where the references' sensors sat (forward and inboard of each wheel
+        centre, m); None: on the corners. The car's test drives use them too.
     """
 
     windows: np.ndarray
@@ -85,6 +88,7 @@ class CarProfile:
     fs_hz: float
     model_fingerprint: str
     schema: FeatureSchema = SCHEMA
+    sensor_offsets_m: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     @property
     def duration_s(self) -> float:
@@ -107,6 +111,9 @@ class CarProfile:
             "gains": None if self.gains is None else [float(g) for g in self.gains],
             "window_s": self.window_s,
             "fs_hz": self.fs_hz,
+            "sensor_offsets_m": None
+            if self.sensor_offsets_m is None
+            else [list(map(float, part)) for part in self.sensor_offsets_m],
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -148,6 +155,11 @@ class CarProfile:
             if windows.ndim != 2 or windows.shape[1] != len(SCHEMA.names) or not len(windows):
                 raise ValueError(f"windows of shape {windows.shape}")
             gains = data.get("gains")
+            offsets = data.get("sensor_offsets_m")
+            if offsets is not None:
+                offsets = tuple(tuple(float(v) for v in part) for part in offsets)
+                if len(offsets) != 2 or any(len(part) != 4 for part in offsets):
+                    raise ValueError(f"sensor_offsets_m of shape {len(offsets)}")
             return cls(
                 windows=windows,
                 references=tuple(dict(r) for r in data["references"]),
@@ -156,6 +168,7 @@ class CarProfile:
                 fs_hz=float(data["fs_hz"]),
                 model_fingerprint=str(data["model_fingerprint"]),
                 schema=schema,
+                sensor_offsets_m=offsets,
             )
         except ProfileError:
             raise

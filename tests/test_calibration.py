@@ -1,6 +1,7 @@
 """Diagnosis against the car's own reference drives: the fleet, the episodes, the
 calibrated model on cars it never saw, profiles and the command line."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -21,7 +22,7 @@ from generator.calibration import (
 from generator.dataset import load
 from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.params import ParameterError
-from generator.road import RoadSpec
+from generator.road import RoadEvent, RoadSpec
 from generator.scenario import with_payload
 from generator.simulate import SensorSpec
 from models.calibrated import load_calibrated
@@ -122,14 +123,14 @@ def test_the_dataset_command_line_makes_calibrated_files(cli, tmp_path):
 # -- the calibrated model on cars it never saw ----------------------------------------------
 
 
-def _drive(car, seed, speed, payload, road="B", deflation=(0, 0, 0, 0), duration_s=60.0):
+def _drive(car, seed, speed, payload, road="B", deflation=(0, 0, 0, 0), duration_s=60.0, events=()):
     params = with_payload(
         car.with_deflation(dict(zip(["fl", "fr", "rl", "rr"], deflation, strict=True))), payload
     )
     drive = simulate_drives(
         params,
         1,
-        road=RoadSpec(road_class=road, speed_kmh=speed),
+        road=RoadSpec(road_class=road, speed_kmh=speed, events=events),
         sensors=SensorSpec(noise=0.01),
         duration_s=duration_s,
         seed=seed,
@@ -172,6 +173,22 @@ def test_a_stiffer_spring_alone_raises_no_alarm_and_its_tyre_20_low_is_named(cal
     for r in low:
         assert r["wheel"] == "fl" and r["calibrated"] is True
         assert abs(r["deflations_pct"]["fl"] - 20) <= 8
+
+
+def test_a_pothole_is_flagged_and_left_out_not_diagnosed_as_a_fault(calibrated_car, monkeypatch):
+    # A 4 cm pothole under the left tyres at 45 s of a healthy 2-minute drive on a
+    # smooth road: the car rings at 10 times the road's level for a few seconds.
+    car, model, calibrated, profile, *_ = calibrated_car
+    pothole = (RoadEvent(45.0, -0.04, 0.5, "left"),)
+    recording = _drive(car, 240, 40, 60, road="A", duration_s=120.0, events=pothole)
+    result = diagnose_calibrated(recording, model, calibrated, profile)
+    assert [w for w in result["warnings"] if w.startswith("road event")], result["warnings"]
+    assert "at 45.0 s" in " ".join(result["warnings"])
+    assert result["low_tyres"] == [] and result["wheel"] == "none"
+    # Not left out, the same pothole reads as a fault.
+    monkeypatch.setattr("models.diagnosis.find_events", lambda acc, fs: [])
+    blind = diagnose_calibrated(recording, model, calibrated, profile)
+    assert blind["low_tyres"] != [], blind
 
 
 def test_all_four_tyres_3_percent_warmer_is_no_fault(calibrated_car):
@@ -389,3 +406,22 @@ def test_realistic_effects_switched_off_leave_the_fleet_as_it_was_and_on_change_
 def test_bad_effect_ranges_are_refused(change):
     with pytest.raises(ParameterError):
         FleetRanges(**change)
+
+
+def test_a_profile_keeps_its_sensor_positions(tmp_path):
+    reference = {"file": "r.csv", "fs_hz": 200.0, "duration_s": 60.0, "windows": 1}
+    profile = CarProfile(
+        windows=np.zeros((1, len(SCHEMA.names))),
+        references=(reference,),
+        gains=None,
+        window_s=60.0,
+        fs_hz=200.0,
+        model_fingerprint="f" * 64,
+        sensor_offsets_m=((0.1, 0.1, -0.2, -0.2), (0.3, 0.3, 0.25, 0.25)),
+    )
+    profile.save(tmp_path / "car.json")
+    again = CarProfile.load(tmp_path / "car.json", "f" * 64)
+    assert again.sensor_offsets_m == profile.sensor_offsets_m
+    corners = dataclasses.replace(profile, sensor_offsets_m=None)
+    corners.save(tmp_path / "plain.json")
+    assert CarProfile.load(tmp_path / "plain.json", "f" * 64).sensor_offsets_m is None

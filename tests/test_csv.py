@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from features.errors import RecordingError
 from features.recording import Recording, read_recording, write_recording
 from features.vector import SCHEMA
-from generator import presets, simulate_drive
+from generator import SensorSpec, presets, simulate_drive, simulate_drives
 from generator.dataset import DatasetConfig, generate
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
@@ -500,3 +500,30 @@ def test_rfc4180_quoted_fields_and_a_quoted_header_are_read(clean, tmp_path):
     rec = read_recording(_write(tmp_path / "quoted.csv", quoted, body))
     np.testing.assert_array_equal(rec.acc, read_recording(clean).acc)
     assert rec.warnings == ("ignored columns: note; free text",)
+
+
+def test_sensor_positions_on_the_command_line_take_the_warning_away(model_path, tmp_path):
+    # Sensors 0.2-0.35 m inboard of the wheels and 0.1-0.25 m off the axles: read as if
+    # on the corners, the rigid-body constraint fails (gain warning); with their positions,
+    # not. (A layout symmetric left to right with equal offsets per axle keeps the corners'
+    # constraint, and no record can tell its positions: docs/simulator.md.)
+    dx, dy = (0.1, 0.15, -0.2, -0.25), (0.3, 0.35, 0.25, 0.2)
+    sensors = SensorSpec(noise=0.01, dx_m=dx, dy_m=dy)
+    drive = simulate_drives(presets.paper(), 1, sensors=sensors, duration_s=45, seed=4)[0]
+    path = tmp_path / "inboard.csv"
+    write_recording(Recording(acc=drive.acc, fs_hz=200.0), path)
+    _, [blind] = _predict(model_path, path)
+    assert any("rigid-body" in w for w in blind["warnings"]), blind["warnings"]
+    where = "fl=0.1/0.3,fr=0.15/0.35,rl=-0.2/0.25,rr=-0.25/0.2"
+    result, [placed] = _predict(model_path, path, extra=("--sensor-positions", where))
+    assert result.returncode == 0, result.stderr
+    assert not any("rigid-body" in w for w in placed["warnings"]), placed["warnings"]
+    for bad, problem in (
+        ("fl=0.1/0.3,fr=0.1/0.3,rl=-0.2/0.3", "no position for rr"),
+        ("fl=0.1,fr=0.1/0.3,rl=-0.2/0.3,rr=-0.2/0.3", "CORNER=FORWARD/INBOARD"),
+        ("fl=0/0.7,fr=0/0.7,rl=0/0.7,rr=0/0.7", "one line"),
+    ):
+        refused = run_in_process(
+            "evaluate.py", "--model", str(model_path), "--csv", str(path), "--sensor-positions", bad
+        )
+        assert_one_line_error(refused, problem)

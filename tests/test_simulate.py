@@ -269,19 +269,23 @@ def test_road_classes_are_the_iso_8608_geometric_means():
         np.testing.assert_allclose(psd, gd * 1e-6 * np.array([4.0, 1.0, 0.25, 0.01]), rtol=1e-12)
 
 
-def test_generated_tracks_have_the_iso_psd_and_the_left_right_coherency():
+@pytest.mark.parametrize(
+    ("model", "law"), [("ammon", lambda x: 1 / (1 + x**2)), ("exponential", lambda x: 0.5**x)]
+)
+def test_generated_tracks_have_the_iso_psd_and_the_left_right_coherency(model, law):
     # From the road heights themselves (not from the generator's weights): the FFT bin
     # k of a periodic profile is A_k n / 2 for a cosine of amplitude A_k, and ISO 8608
     # harmonic superposition has A_k^2 = 2 G_d(n_k) dn with dn = 1 / (v T). Reference:
     # class C, G_d = 256e-6 (n / 0.1)^-2 m^3, and the coherency of the simulator's
-    # Ammon/Bormann-type law, gamma = 1 / (1 + (n B / 0.25)^2) with B = 1.4 m. Over
+    # Ammon/Bormann-type law, gamma = 1 / (1 + (n B / 0.25)^2) with B = 1.4 m, or the
+    # exponential one, gamma = 2^-(n B / 0.25), written out here. Over
     # 40 drives x 67 bins in 0.1-0.4 cycles/m the right track's mean power scatters by
     # about 1 % and the mean coherency by 0.01; 5 % and 0.04 allowed.
     speed, duration, n_drives = 40.0, 20.0, 40
     drives = simulate_drives(
         presets.paper(),
         n_drives,
-        road=RoadSpec(road_class="C", speed_kmh=speed),
+        road=RoadSpec(road_class="C", speed_kmh=speed, coherence_model=model),
         duration_s=duration,
         keep_road=True,
         seed=5,
@@ -296,11 +300,11 @@ def test_generated_tracks_have_the_iso_psd_and_the_left_right_coherency():
     power = np.abs(spectra[:, band]) ** 2
     np.testing.assert_allclose(power[:, :, 0] / expected_power, 1.0, rtol=1e-5)  # fl: exact
     np.testing.assert_allclose((power / expected_power[:, None]).mean(axis=(0, 1)), 1.0, rtol=0.05)
-    gamma = 1 / (1 + (n[band] * 1.4 / 0.25) ** 2)
+    gamma = law(n[band] * 1.4 / 0.25)
     left, right = spectra[:, band, 0], spectra[:, band, 1]
     coherency = (left * right.conj()).real / expected_power
     assert abs(np.mean(coherency - gamma)) < 0.04
-    low, high = n[band] < 0.2, n[band] >= 0.2  # gamma 0.55-0.76 and 0.16-0.55
+    low, high = n[band] < 0.2, n[band] >= 0.2  # (ammon) gamma 0.55-0.76 and 0.16-0.55
     assert abs(np.mean((coherency - gamma)[:, low])) < 0.04
     assert abs(np.mean((coherency - gamma)[:, high])) < 0.04
 
@@ -344,3 +348,8 @@ def test_the_road_rate_is_the_derivative_of_the_road_height():
 def test_a_left_right_coherence_length_must_be_positive(coherence_cycles):
     with pytest.raises(ParameterError, match="coherence_cycles"):
         RoadSpec(coherence_cycles=coherence_cycles)
+
+
+def test_an_unknown_coherence_model_is_refused():
+    with pytest.raises(ParameterError, match="coherence_model"):
+        RoadSpec(coherence_model="gaussian")
