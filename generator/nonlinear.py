@@ -93,7 +93,7 @@ class DamperSpec:
     --------
     >>> spec = DamperSpec(rebound_ratio=2.0)
     >>> [round(float(f), 1) for f in spec.force(1000.0, np.array([-0.5, 0.5]))]
-    [-666.7, 1333.3]
+    [-333.3, 666.7]
     """
 
     rebound_ratio: float = 1.0
