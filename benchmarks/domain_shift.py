@@ -11,13 +11,17 @@ other cars with each effect switched on alone and all together:
 - ``noise floor``: the sensors' own white noise, 0.005-0.03 m/s^2 RMS per drive
   (a MEMS accelerometer's 50-300 ug/sqrt(Hz) over 100 Hz);
 - ``1/f drift``: 0.01-0.05 m/s^2 RMS per drive;
-- ``12-bit ADC``: +-2 g range in 4096 steps (9.6e-3 m/s^2), clipping at 2 g.
+- ``12-bit ADC``: +-2 g range in 4096 steps (9.6e-3 m/s^2), clipping at 2 g;
+- ``sensor positions``: each sensor 0.1-0.4 m inboard of its wheel and up to
+  0.15 m before or behind it, per car, and the diagnosis not told;
+- ``road coherence``: the exponential left/right coherence instead of Ammon's.
 
     python benchmarks/domain_shift.py [--train-cars 600] [--test-cars 150]
 
-Printed per training fleet and test fleet: false alarms on healthy drives, the
-right tyre named for one low tyre by loss bin, and the per-tyre loss MAE; then the
-shift of each against the plain test fleet.
+Printed per training fleet and test fleet: false alarms on healthy drives and
+the right tyre named for one low tyre of 10-20 % and of 20-50 %, each with its
+95 % Wilson interval, and the per-tyre loss MAE; in brackets the shift against
+the plain test fleet.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import sys
 from typing import Any
 
 from _common import median_seconds  # noqa: F401  (pins BLAS threads before numpy)
+from false_alarms import wilson_interval
 
 from common.cli import ArgumentParser, run_main, whole_number
 from common.errors import ProjectError
@@ -41,18 +46,34 @@ EFFECTS: dict[str, dict[str, Any]] = {
     "noise floor": {"noise_mps2": (0.005, 0.03)},
     "1/f drift": {"drift_mps2": (0.01, 0.05)},
     "12-bit ADC": {"lsb_mps2": 4 * 9.80665 / 4096, "full_scale_mps2": 2 * 9.80665},
+    "sensor positions": {"sensor_forward_m": (-0.15, 0.15), "sensor_inboard_m": (0.1, 0.4)},
+    "road coherence": {"coherence_models": ("exponential",)},
 }
 ALL = {k: v for effect in EFFECTS.values() for k, v in effect.items()}
 TEST_FLEETS = {"plain": {}, **EFFECTS, "all together": ALL}
 
 
-def _row(scores: dict[str, Any]) -> list[float]:
+def _rates(scores: dict[str, Any]) -> list[tuple[int, int]]:
+    """(hits, drives) of false alarms, right tyre at 10-20 % and at 20-50 %."""
     bins = scores["one_tyre"]
-    return [
-        100 * scores["false_alarm_rate"],
-        *(100 * (bins[b]["right_tyre"] or 0.0) for b in ("10-20", "20-30", "30+")),
-        scores["loss_mae_pp"],
-    ]
+
+    def hits(names: tuple[str, ...]) -> tuple[int, int]:
+        n = sum(bins[b]["n"] for b in names)
+        return round(sum((bins[b]["right_tyre"] or 0.0) * bins[b]["n"] for b in names)), n
+
+    alarms = round(scores["false_alarm_rate"] * scores["healthy"])
+    return [(alarms, scores["healthy"]), hits(("10-20",)), hits(("20-30", "30+"))]
+
+
+def _cells(rates: list[tuple[int, int]], plain: list[tuple[int, int]] | None) -> list[str]:
+    cells = []
+    for (k, n), base in zip(rates, plain or rates, strict=True):
+        lo, hi = wilson_interval(k, max(n, 1))
+        cell = f"{100 * k / max(n, 1):.1f} ({100 * lo:.1f}-{100 * hi:.1f})"
+        if plain is not None:
+            cell += f" [{100 * (k / max(n, 1) - base[0] / max(base[1], 1)):+.1f}]"
+        cells.append(cell)
+    return cells
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,25 +104,26 @@ def main(argv: list[str] | None = None) -> int:
     tests = {
         name: arrays(split("cal_test", args.test_cars, fx)) for name, fx in TEST_FLEETS.items()
     }
-    head = "| trained on | test fleet | false alarms | 10-20 % | 20-30 % | 30+ % | MAE (pp) |"
-    print(head)
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| trained on | test fleet | false alarms % | right tyre 10-20 % | right tyre 20-50 % "
+        "| MAE (pp) |"
+    )
+    print("|---|---|---|---|---|---|")
     for model_name, model in models.items():
-        rows = {}
-        for fleet, (x, r, loss) in tests.items():
-            rows[fleet] = _row(tyre_scores(loss, model.predict_low(x, r), model.predict_loss(x, r)))
-        for fleet, row in rows.items():
-            shift = [v - p for v, p in zip(row, rows["plain"], strict=True)]
-            cells = [
-                f"{v:.1f}" if fleet == "plain" else f"{v:.1f} ({d:+.1f})"
-                for v, d in zip(row, shift, strict=True)
-            ]
-            print(f"| {model_name} | {fleet} | " + " | ".join(cells) + " |")
+        scores = {
+            fleet: tyre_scores(loss, model.predict_low(x, r), model.predict_loss(x, r))
+            for fleet, (x, r, loss) in tests.items()
+        }
+        plain = _rates(scores["plain"])
+        for fleet, score in scores.items():
+            cells = _cells(_rates(score), None if fleet == "plain" else plain)
+            mae = score["loss_mae_pp"]
+            print(f"| {model_name} | {fleet} | " + " | ".join(cells) + f" | {mae:.1f} |")
     n_healthy = int(healthy_drives(tests["plain"][2]).sum())
     print(
         f"\n{args.test_cars} test cars per fleet ({4 * args.test_cars} test drives, about "
-        f"{n_healthy} healthy); right tyre = that low tyre alone named; in brackets the "
-        "shift against the plain test fleet (points)."
+        f"{n_healthy} healthy); right tyre = that low tyre alone named; (95 % interval); "
+        "[shift against the plain test fleet, points]."
     )
     print("effects (FleetRanges): " + "; ".join(f"{k} {v}" for k, v in EFFECTS.items()))
     return 0

@@ -120,6 +120,13 @@ class FleetRanges:
         The sensors' own noise floor and 1/f drift (m/s^2, RMS), drawn per drive.
     lsb_mps2, full_scale_mps2 : float
         The sensors' ADC step and range (m/s^2).
+    sensor_forward_m, sensor_inboard_m : (float, float)
+        Where each sensor sits, forward of and inboard of its wheel centre (m),
+        drawn per car and sensor; the features read the records as if the sensors
+        sat on the corners (a diagnosis that is not told).
+    coherence_models : tuple of str
+        Left/right road coherence of each drive (:class:`generator.road.RoadSpec`),
+        drawn with equal probability.
 
     Each of the last group is drawn only when its range is not its default, so a
     fleet without them is bit for bit the fleet before they existed.
@@ -145,9 +152,22 @@ class FleetRanges:
     drift_mps2: tuple[float, float] = (0.0, 0.0)
     lsb_mps2: float = 0.0
     full_scale_mps2: float = float("inf")
+    sensor_forward_m: tuple[float, float] = (0.0, 0.0)
+    sensor_inboard_m: tuple[float, float] = (0.0, 0.0)
+    coherence_models: tuple[str, ...] = ("ammon",)
 
     def __post_init__(self) -> None:
-        for name in ("rebound_ratio", "knee_mps", "blowoff_slope", "noise_mps2", "drift_mps2"):
+        for model in self.coherence_models or ("",):
+            RoadSpec(coherence_model=model)
+        positions = ("sensor_forward_m", "sensor_inboard_m")
+        for name in (
+            "rebound_ratio",
+            "knee_mps",
+            "blowoff_slope",
+            "noise_mps2",
+            "drift_mps2",
+            *positions,
+        ):
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ParameterError(f"{name} must satisfy low <= high, got {(lo, hi)}")
@@ -238,6 +258,7 @@ class Drive:
     noise: float
     noise_mps2: float = 0.0
     drift_mps2: float = 0.0
+    coherence_model: str = "ammon"
 
 
 def _uniform(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
@@ -255,7 +276,13 @@ def _drive(rng: np.random.Generator, r: FleetRanges, tyres: tuple[float, ...]) -
         noise=float(rng.uniform(*r.noise)),
         noise_mps2=_uniform(rng, r.noise_mps2),
         drift_mps2=_uniform(rng, r.drift_mps2),
+        coherence_model=_choice(rng, r.coherence_models),
     )
+
+
+def _choice(rng: np.random.Generator, options: tuple[str, ...]) -> str:
+    """One of ``options``, drawn only when there is a choice."""
+    return options[0] if len(options) == 1 else str(options[int(rng.integers(len(options)))])
 
 
 def draw_test_losses(rng: np.random.Generator, r: FleetRanges) -> np.ndarray:
@@ -291,6 +318,8 @@ class CalibratedCar:
         Each tyre's loss against placard at the reset (%).
     dampers : DamperSpec
         Its dampers' characteristic (linear by default).
+    sensor_offsets_m : (4-tuple, 4-tuple)
+        Where its sensors sit, forward of and inboard of each wheel centre (m).
     """
 
     vehicle_class: str
@@ -298,6 +327,7 @@ class CalibratedCar:
     gain: tuple[float, ...]
     reset_pct: np.ndarray
     dampers: DamperSpec = field(default_factory=DamperSpec)
+    sensor_offsets_m: tuple[tuple[float, ...], tuple[float, ...]] = ((0.0,) * 4, (0.0,) * 4)
 
     @classmethod
     def draw(cls, rng: np.random.Generator, r: FleetRanges) -> CalibratedCar:
@@ -312,7 +342,11 @@ class CalibratedCar:
             knee_mps=_uniform(rng, r.knee_mps),
             blowoff_slope=_uniform(rng, r.blowoff_slope),
         )
-        return cls(vehicle_class, params, gain, reset, dampers)
+        offsets = tuple(
+            tuple(_uniform(rng, span) for _ in range(4))
+            for span in (r.sensor_forward_m, r.sensor_inboard_m)
+        )
+        return cls(vehicle_class, params, gain, reset, dampers, offsets)
 
     def acc(self, drive: Drive, config: CalibratedConfig, rng: np.random.Generator) -> np.ndarray:
         """Body accelerations of one drive (float32, m/s^2, as the environments give them)."""
@@ -329,8 +363,14 @@ class CalibratedCar:
             drift_mps2=drive.drift_mps2,
             lsb_mps2=r.lsb_mps2,
             full_scale_mps2=r.full_scale_mps2,
+            dx_m=self.sensor_offsets_m[0],
+            dy_m=self.sensor_offsets_m[1],
         )
-        road = RoadSpec(road_class=drive.road_class, speed_kmh=drive.speed_kmh)
+        road = RoadSpec(
+            road_class=drive.road_class,
+            speed_kmh=drive.speed_kmh,
+            coherence_model=drive.coherence_model,
+        )
         # The damper rates' RMS needs no finer frequency grid than a 10 s drive's.
         params = equivalent_linear(params, self.dampers, road, config.fs_hz, duration_s=10.0)
         acc = simulate_drives(
