@@ -40,6 +40,7 @@ import numpy as np
 from common.cli import (
     CORRECTED,
     SENSOR_HIGHPASS_HELP,
+    SENSOR_POSITIONS_HELP,
     ArgumentParser,
     UsageError,
     corner_hz,
@@ -47,6 +48,7 @@ from common.cli import (
     output_folder,
     parse_corner_values,
     run_main,
+    sensor_positions,
     warn,
     whole_number,
 )
@@ -281,8 +283,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--sensor-positions",
-        help="CSV mode: where the sensors sat, forward/inboard of each wheel centre (m), "
-        "e.g. fl=0.1/0.3,fr=0.1/0.3,rl=-0.2/0.25,rr=-0.2/0.25 (default: above the wheels)",
+        help="CSV mode: " + SENSOR_POSITIONS_HELP,
     )
     parser.add_argument(
         "--reference",
@@ -326,9 +327,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name, factor in args.scale_factors.items():
         if not (np.isfinite(factor) and factor != 0):
             raise UsageError(f"--scale: the factor of {name} must be finite and non-zero")
-    args.sensor_offsets_m = (
-        sensor_positions(args.sensor_positions) if args.sensor_positions else None
-    )
+    args.sensor_offsets_m = None
+    if args.sensor_positions:
+        args.sensor_offsets_m = sensor_positions(args.sensor_positions)
+        try:
+            BodyGeometry(sensor_dx_m=args.sensor_offsets_m[0], sensor_dy_m=args.sensor_offsets_m[1])
+        except ProjectError as exc:
+            raise UsageError(f"--sensor-positions: {exc}") from None
     if not (args.csv or args.save_profile):
         csv_only = {
             "--units": args.units != "m/s2",
@@ -348,34 +353,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         if not args.data:
             output_folder(args.cache_dir, "--cache-dir")
     return args
-
-
-def sensor_positions(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """``--sensor-positions``: ``fl=DX/DY,...`` for all four corners, to (dx, dy) tuples (m)."""
-    offsets: dict[str, tuple[float, float]] = {}
-    for item in text.split(","):
-        name, _, value = item.partition("=")
-        parts = value.split("/")
-        try:
-            dx, dy = (float(v) for v in parts)
-        except ValueError:
-            raise UsageError(
-                f"--sensor-positions: {item!r} is not CORNER=FORWARD/INBOARD in metres"
-            ) from None
-        if name.strip() not in CHANNELS or not (np.isfinite(dx) and np.isfinite(dy)):
-            raise UsageError(f"--sensor-positions: {item!r} is not CORNER=FORWARD/INBOARD")
-        offsets[name.strip()] = (dx, dy)
-    missing = [c for c in CHANNELS if c not in offsets]
-    if missing:
-        raise UsageError(f"--sensor-positions: no position for {', '.join(missing)}")
-    try:
-        BodyGeometry(
-            sensor_dx_m=tuple(offsets[c][0] for c in CHANNELS),  # type: ignore[arg-type]
-            sensor_dy_m=tuple(offsets[c][1] for c in CHANNELS),  # type: ignore[arg-type]
-        )
-    except ProjectError as exc:
-        raise UsageError(f"--sensor-positions: {exc}") from None
-    return tuple(offsets[c][0] for c in CHANNELS), tuple(offsets[c][1] for c in CHANNELS)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -91,6 +91,36 @@ MAX_WHOLE_NUMBER = 2**63 - 1
 """Largest whole-number argument (the int64 that numpy and torch take seeds and ids as)."""
 
 
+CORNERS = ("fl", "fr", "rl", "rr")
+SENSOR_POSITIONS_HELP = (
+    "where the sensors sit, forward/inboard of each wheel centre (m), e.g. "
+    "fl=0.1/0.3,fr=0.1/0.3,rl=-0.2/0.25,rr=-0.2/0.25 (default: above the wheels)"
+)
+
+
+def sensor_positions(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``--sensor-positions``: ``fl=DX/DY,...`` for all four corners, to (dx, dy) tuples (m).
+
+    Raises :class:`UsageError` naming the option for a malformed value.
+    """
+    offsets: dict[str, tuple[float, float]] = {}
+    for item in text.split(","):
+        name, _, value = item.partition("=")
+        try:
+            dx, dy = (float(v) for v in value.split("/"))
+        except ValueError:
+            raise UsageError(
+                f"--sensor-positions: {item!r} is not CORNER=FORWARD/INBOARD in metres"
+            ) from None
+        if name.strip() not in CORNERS or not (math.isfinite(dx) and math.isfinite(dy)):
+            raise UsageError(f"--sensor-positions: {item!r} is not CORNER=FORWARD/INBOARD")
+        offsets[name.strip()] = (dx, dy)
+    missing = [c for c in CORNERS if c not in offsets]
+    if missing:
+        raise UsageError(f"--sensor-positions: no position for {', '.join(missing)}")
+    return tuple(offsets[c][0] for c in CORNERS), tuple(offsets[c][1] for c in CORNERS)
+
+
 def whole_number(minimum: int) -> Callable[[str], int]:
     """An ``argparse`` type: an integer from ``minimum`` (seeds 0, counts 1) to
     :data:`MAX_WHOLE_NUMBER`."""

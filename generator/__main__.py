@@ -10,12 +10,14 @@ import numpy as np
 
 from common.cli import (
     SENSOR_HIGHPASS_HELP,
+    SENSOR_POSITIONS_HELP,
     ArgumentParser,
     UsageError,
     corner_hz,
     output_file,
     parse_corner_values,
     run_main,
+    sensor_positions,
     whole_number,
 )
 from common.errors import ProjectError
@@ -25,9 +27,11 @@ from generator.calibration import CalibratedConfig, FleetRanges, generate_calibr
 from generator.dataset import STORES, DatasetConfig, generate, save
 from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.modal import modal_analysis
-from generator.params import VehicleParams
+from generator.nonlinear import DamperSpec
+from generator.params import ParameterError, VehicleParams
+from generator.road import COHERENCE_MODELS, RoadEvent, RoadSpec
 from generator.scenario import ScenarioRanges, with_payload
-from generator.simulate import simulate_drive
+from generator.simulate import SensorSpec, simulate_drives
 
 PROG = "python -m generator"
 ERRORS = (ProjectError, OSError)  # user-input errors: one line each
@@ -73,6 +77,27 @@ def _parser() -> ArgumentParser:
         "--car-seed", type=whole_number(0), default=0, help="which car of --vehicle-class"
     )
     sim.add_argument("--payload-kg", type=float, default=0.0, help="payload on the seats (kg)")
+    real = sim.add_argument_group("dampers, sensors and roads as they are (default: off)")
+    real.add_argument("--rebound-ratio", type=float, default=1.0, help="rebound / compression")
+    real.add_argument("--knee-mps", type=float, default=float("inf"), help="blow-off knee (m/s)")
+    real.add_argument("--blowoff-slope", type=float, default=1.0, help="slope above the knee (-)")
+    real.add_argument("--tyre-liftoff", action="store_true", help="tyres can leave the road")
+    real.add_argument("--noise-mps2", type=float, default=0.0, help="noise floor (m/s^2 RMS)")
+    real.add_argument("--drift-mps2", type=float, default=0.0, help="1/f drift (m/s^2 RMS)")
+    real.add_argument("--lsb-mps2", type=float, default=0.0, help="ADC step (m/s^2)")
+    real.add_argument(
+        "--full-scale-mps2", type=float, default=float("inf"), help="sensor range (m/s^2)"
+    )
+    real.add_argument("--sensor-positions", help=SENSOR_POSITIONS_HELP)
+    real.add_argument("--coherence", choices=COHERENCE_MODELS, default="ammon")
+    real.add_argument(
+        "--pothole",
+        action="append",
+        default=[],
+        metavar="TIME[/DEPTH[/LENGTH[/SIDE]]]",
+        help="a raised-cosine pothole (negative depth) or bump: s, m, m, left/right/both "
+        "(default depth -0.03, length 0.5, left); repeatable",
+    )
     sim.add_argument("--seed", type=whole_number(0), default=0)
     sim.add_argument("--out", required=True, help="output .csv or .csv.gz")
 
@@ -158,19 +183,55 @@ def _check_sensor_corner(args) -> None:
         )
 
 
+def _event(text: str) -> RoadEvent:
+    """``--pothole TIME[/DEPTH[/LENGTH[/SIDE]]]``."""
+    parts = text.split("/")
+    try:
+        numbers = [float(v) for v in parts[:3]]
+    except ValueError:
+        raise UsageError(f"--pothole: {text!r} is not TIME[/DEPTH[/LENGTH[/SIDE]]]") from None
+    side = parts[3] if len(parts) > 3 else "left"
+    if len(parts) > 4:
+        raise UsageError(f"--pothole: {text!r} has more than four parts")
+    try:
+        return RoadEvent(*numbers, side=side)  # type: ignore[arg-type]
+    except ParameterError as exc:
+        raise UsageError(f"--pothole: {exc}") from None
+
+
 def _simulate(args) -> int:
     output_file(args.out, "--out")
     _check_sensor_corner(args)
-    drive = simulate_drive(
+    dx, dy = sensor_positions(args.sensor_positions) if args.sensor_positions else ((0.0,) * 4,) * 2
+    drive = simulate_drives(
         _vehicle(args),
-        speed_kmh=args.speed_kmh,
-        road_class=args.road,
+        1,
+        road=RoadSpec(
+            road_class=args.road,
+            speed_kmh=args.speed_kmh,
+            coherence_model=args.coherence,
+            events=tuple(_event(e) for e in args.pothole),
+        ),
+        sensors=SensorSpec(
+            fs_hz=args.fs,
+            noise=args.noise,
+            highpass_hz=args.sensor_highpass_hz,
+            noise_mps2=args.noise_mps2,
+            drift_mps2=args.drift_mps2,
+            lsb_mps2=args.lsb_mps2,
+            full_scale_mps2=args.full_scale_mps2,
+            dx_m=dx,
+            dy_m=dy,
+        ),
+        dampers=DamperSpec(
+            rebound_ratio=args.rebound_ratio,
+            knee_mps=args.knee_mps,
+            blowoff_slope=args.blowoff_slope,
+            tyre_liftoff=args.tyre_liftoff,
+        ),
         duration_s=args.duration_s,
-        fs_hz=args.fs,
-        noise=args.noise,
-        highpass_hz=args.sensor_highpass_hz,
         seed=args.seed,
-    )
+    )[0]
     write_recording(Recording(acc=drive.acc, fs_hz=drive.fs_hz), args.out)
     print(f"wrote {args.out}: {drive.acc.shape[0]} samples at {drive.fs_hz:g} Hz", file=sys.stderr)
     return 0

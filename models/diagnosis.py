@@ -32,7 +32,13 @@ import numpy as np
 from features.analysis import Analysis, analyse
 from features.errors import FeaturesError, RecordingError
 from features.events import BEFORE_S, clean_segments, find_events
-from features.recording import CHANNELS, Recording, analysis_samples, read_recording
+from features.recording import (
+    CHANNELS,
+    MIN_DURATION_S,
+    Recording,
+    analysis_samples,
+    read_recording,
+)
 from features.vector import SCHEMA, feature_vector
 from generator.scenario import FAULT_CLASSES
 from models.config import TrainedSetup
@@ -75,18 +81,15 @@ def windows(acc: np.ndarray, fs_hz: float, window_s: float) -> list[np.ndarray]:
     return [acc[k : k + n] for k in starts]
 
 
-MIN_CLEAN_SHARE = 0.5
-"""A stretch between road events shorter than this share of a window is not analysed (-)."""
-
-
 def clean_windows(
     acc: np.ndarray, fs_hz: float, window_s: float
 ) -> tuple[list[np.ndarray], list[str]]:
     """:func:`windows` of the stretches of ``acc`` between road events, and a warning per event.
 
-    A stretch shorter than :data:`MIN_CLEAN_SHARE` of a window is dropped; when
-    events leave no stretch that long, the whole record is analysed, with a
-    warning that its verdict includes them.
+    A stretch shorter than the shortest record accepted
+    (:data:`features.recording.MIN_DURATION_S`) is dropped; when events leave no
+    stretch that long, the whole record is analysed, with a warning that its
+    verdict includes them.
     """
     events = find_events(acc, fs_hz)
     if not events:
@@ -99,7 +102,7 @@ def clean_windows(
     keep = [
         (a, b)
         for a, b in clean_segments(acc.shape[0], fs_hz, events)
-        if b - a >= MIN_CLEAN_SHARE * window_s * fs_hz
+        if b - a >= MIN_DURATION_S * fs_hz
     ]
     if not keep:
         return windows(acc, fs_hz, window_s), [

@@ -11,7 +11,16 @@ import pytest
 from conftest import assert_one_line_error
 
 from features.recording import read_recording
-from generator import modes_by_label, presets, simulate_drive
+from generator import (
+    DamperSpec,
+    RoadSpec,
+    SensorSpec,
+    modes_by_label,
+    presets,
+    simulate_drive,
+    simulate_drives,
+)
+from generator.road import RoadEvent
 
 
 def test_modes_json_schema_and_values(cli):
@@ -61,6 +70,29 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
     assert c.read_bytes() != a.read_bytes()
 
 
+def test_simulate_takes_the_realistic_effects_as_the_library_does(cli, tmp_path):
+    out = tmp_path / "real.csv"
+    effects = ["--rebound-ratio", "1.5", "--knee-mps", "0.2", "--blowoff-slope", "0.4"]
+    effects += ["--noise-mps2", "0.01", "--lsb-mps2", "0.005", "--coherence", "exponential"]
+    effects += ["--sensor-positions", "fl=0.1/0.3,fr=0.1/0.3,rl=-0.2/0.2,rr=-0.2/0.2"]
+    effects += ["--pothole", "10/-0.04/0.5/right", "--duration-s", "30", "--seed", "2"]
+    assert cli("-m", "generator", "simulate", *effects, "--out", str(out)).returncode == 0
+    drive = simulate_drives(
+        presets.paper(),
+        1,
+        road=RoadSpec(
+            "B", 40.0, coherence_model="exponential", events=(RoadEvent(10.0, -0.04, 0.5, "right"),)
+        ),
+        sensors=SensorSpec(
+            noise_mps2=0.01, lsb_mps2=0.005, dx_m=(0.1, 0.1, -0.2, -0.2), dy_m=(0.3, 0.3, 0.2, 0.2)
+        ),
+        dampers=DamperSpec(1.5, 0.2, 0.4),
+        duration_s=30,
+        seed=2,
+    )[0]
+    np.testing.assert_allclose(read_recording(out).acc, drive.acc, rtol=1e-8, atol=1e-9)
+
+
 @pytest.mark.parametrize(
     ("args", "fragments"),
     [
@@ -79,6 +111,14 @@ def test_simulate_writes_reproducible_recording(cli, tmp_path):
         (["simulate", "--out", "x.csv", "--seed", str(2**64)], ["--seed", "at most 2^63 - 1"]),
         (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "-1"], ["--sensor-highpass-hz"]),
         (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "x"], ["--sensor-highpass-hz"]),
+        (["simulate", "--out", "x.csv", "--pothole", "30/x"], ["--pothole", "'30/x'"]),
+        (["simulate", "--out", "x.csv", "--pothole", "30/0"], ["--pothole", "depth_m"]),
+        (["simulate", "--out", "x.csv", "--rebound-ratio", "5"], ["rebound_ratio"]),
+        (["simulate", "--out", "x.csv", "--sensor-positions", "fl=0/0"], ["no position for fr"]),
+        (
+            ["simulate", "--out", "x.csv", "--sensor-positions", "fl=0/.7,fr=0/.7,rl=0/.7,rr=0/.7"],
+            ["one line"],
+        ),
         (
             [
                 "dataset",
