@@ -53,7 +53,12 @@ from common.errors import ProjectError
 from common.io import atomic_write_bytes
 from common.workers import keep_freed_memory
 from features.vector import SCHEMA
-from generator.calibration import CalibratedConfig, FleetRanges, cached_calibrated
+from generator.calibration import (
+    CalibratedConfig,
+    FleetRanges,
+    cached_calibrated,
+    realistic_fleet,
+)
 from generator.dataset import Dataset, DatasetConfig, cached, load
 from generator.scenario import FAULT_CLASSES, ScenarioRanges, ranges_from_dict
 from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
@@ -107,12 +112,13 @@ def calibrated_split(
 def train_calibrated(config: TrainConfig, out: Path) -> dict[str, dict]:
     """Train the calibrated model and fit the calibrated baseline on the wide fleet;
     write ``out/calibrated.pt``; return both one's validation scores."""
+    fleet = realistic_fleet() if config.realistic_effects else FLEET
     splits = {
-        "cal_train": calibrated_split("cal_train", config.calibrated_cars, config),
-        "cal_val": calibrated_split("cal_val", config.calibrated_val_cars, config),
+        "cal_train": calibrated_split("cal_train", config.calibrated_cars, config, fleet),
+        "cal_val": calibrated_split("cal_val", config.calibrated_val_cars, config, fleet),
     }
     if config.calibrated_healthy_cars:
-        healthy_only = dataclasses.replace(FLEET, low_count_shares=(1.0, 0.0, 0.0, 0.0, 0.0))
+        healthy_only = dataclasses.replace(fleet, low_count_shares=(1.0, 0.0, 0.0, 0.0, 0.0))
         cars = config.calibrated_healthy_cars
         splits["cal_calibration"] = calibrated_split("cal_calibration", cars, config, healthy_only)
     arrays = {

@@ -35,20 +35,18 @@ from false_alarms import wilson_interval
 
 from common.cli import ArgumentParser, run_main, whole_number
 from common.errors import ProjectError
-from generator.calibration import CalibratedConfig, FleetRanges, cached_calibrated
+from generator.calibration import (
+    REALISTIC_EFFECTS,
+    CalibratedConfig,
+    FleetRanges,
+    cached_calibrated,
+)
 from models.calibrated import CalibratedTyreModel, healthy_drives
 from models.config import SPLIT_SEEDS
 from models.metrics import tyre_scores
 
 PROG = "benchmarks/domain_shift.py"
-EFFECTS: dict[str, dict[str, Any]] = {
-    "dampers": {"rebound_ratio": (1.0, 2.0), "knee_mps": (0.1, 0.3), "blowoff_slope": (0.3, 0.6)},
-    "noise floor": {"noise_mps2": (0.005, 0.03)},
-    "1/f drift": {"drift_mps2": (0.01, 0.05)},
-    "12-bit ADC": {"lsb_mps2": 4 * 9.80665 / 4096, "full_scale_mps2": 2 * 9.80665},
-    "sensor positions": {"sensor_forward_m": (-0.15, 0.15), "sensor_inboard_m": (0.1, 0.4)},
-    "road coherence": {"coherence_models": ("exponential",)},
-}
+EFFECTS = REALISTIC_EFFECTS
 ALL = {k: v for effect in EFFECTS.values() for k, v in effect.items()}
 TEST_FLEETS = {"plain": {}, **EFFECTS, "all together": ALL}
 

@@ -216,17 +216,24 @@ def add_dataclass_options(parser: argparse.ArgumentParser, cls: type) -> None:
 
     The help is the field's docstring (:func:`field_docs`), the default the field's;
     ``int`` fields take :func:`whole_number` (from ``metadata["minimum"]``, default 0),
-    ``float`` fields numbers, ``str`` fields text, with ``metadata["choices"]`` if given.
+    ``float`` fields numbers, ``str`` fields text, with ``metadata["choices"]`` if given;
+    ``bool`` fields are switches (``--name`` / ``--no-name``).
     """
     docs = field_docs(cls)
     types = typing.get_type_hints(cls)
     defaults = cls()
     for f in dataclasses.fields(cls):
-        options: dict = {"default": getattr(defaults, f.name), "help": docs.get(f.name)}
+        text = docs.get(f.name)  # argparse %-formats help: a literal % must be doubled
+        options: dict = {
+            "default": getattr(defaults, f.name),
+            "help": None if text is None else text.replace("%", "%%"),
+        }
         if types[f.name] is int:
             options["type"] = whole_number(f.metadata.get("minimum", 0))
         elif types[f.name] is float:
             options["type"] = float
+        elif types[f.name] is bool:
+            options["action"] = argparse.BooleanOptionalAction
         if "choices" in f.metadata:
             options["choices"] = f.metadata["choices"]
         parser.add_argument("--" + f.name.replace("_", "-"), **options)

@@ -201,6 +201,28 @@ class FleetRanges:
             raise ParameterError("speed_kmh must be positive and deflation_pct below 90 %")
 
 
+REALISTIC_EFFECTS: dict[str, dict[str, Any]] = {
+    "dampers": {"rebound_ratio": (1.0, 2.0), "knee_mps": (0.1, 0.3), "blowoff_slope": (0.3, 0.6)},
+    "noise floor": {"noise_mps2": (0.005, 0.03)},
+    "1/f drift": {"drift_mps2": (0.01, 0.05)},
+    "12-bit ADC": {"lsb_mps2": 4 * 9.80665 / 4096, "full_scale_mps2": 2 * 9.80665},
+    "sensor positions": {"sensor_forward_m": (-0.15, 0.15), "sensor_inboard_m": (0.1, 0.4)},
+    "road coherence": {"coherence_models": ("exponential",)},
+}
+"""Plausible ranges of the realistic effects, by name, as :class:`FleetRanges` fields:
+dampers with rebound ratio 1-2 and a blow-off knee at 0.1-0.3 m/s (slope 0.3-0.6
+above it); a MEMS sensor's noise floor (50-300 ug/sqrt(Hz) over 100 Hz) and 1/f
+drift; a 12-bit ADC over +-2 g; sensors 0.1-0.4 m inboard of the wheels and up to
+0.15 m before or behind them, the diagnosis not told; the exponential left/right
+road coherence."""
+
+
+def realistic_fleet(**changes: Any) -> FleetRanges:
+    """:class:`FleetRanges` with every one of :data:`REALISTIC_EFFECTS` on, and ``changes``."""
+    effects = {k: v for effect in REALISTIC_EFFECTS.values() for k, v in effect.items()}
+    return FleetRanges(**{**effects, **changes})
+
+
 @dataclass(frozen=True)
 class CalibratedConfig:
     """Everything that defines a calibrated dataset's contents.

@@ -102,6 +102,10 @@ class TrainConfig:
     """healthy reference drives of every car of the calibrated fleets"""
     tests_per_car: int = field(default=4, metadata={"minimum": 1})
     """test drives of every car of the calibrated fleets"""
+    realistic_effects: bool = False
+    """train the calibrated model on fleets with nonlinear dampers, sensor noise floor,
+    drift, ADC, sensor positions and road coherence randomised: false alarms stay
+    near 1 % under each, at the price of most 10-20 % detection (docs/calibration.md)"""
 
 
 TRAIN_DEFAULTS = TrainConfig()

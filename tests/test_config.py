@@ -50,3 +50,16 @@ def test_default_test_splits_take_the_training_window_and_the_seed_table(monkeyp
     assert made["unseen_cars"].ranges.car_ids != made["test"].ranges.car_ids
     assert made["road_E"].ranges.road_classes == ("E",)
     assert np.all([c.episodes for n, c in made.items() if n != "test"])
+
+
+def test_a_switch_field_is_an_on_off_option_and_the_realistic_fleet_has_every_effect():
+    import train
+    from generator.calibration import REALISTIC_EFFECTS, FleetRanges, realistic_fleet
+
+    assert train.parse_args(["--realistic-effects"]).realistic_effects is True
+    assert train.parse_args(["--no-realistic-effects"]).realistic_effects is False
+    assert train.parse_args([]).realistic_effects is False
+    fleet, plain = realistic_fleet(), FleetRanges()
+    for effect in REALISTIC_EFFECTS.values():
+        for name, value in effect.items():
+            assert getattr(fleet, name) == value != getattr(plain, name), name
