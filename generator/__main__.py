@@ -91,6 +91,10 @@ def _parser() -> ArgumentParser:
     real.add_argument("--sensor-positions", help=SENSOR_POSITIONS_HELP)
     real.add_argument("--coherence", choices=COHERENCE_MODELS, default="ammon")
     real.add_argument(
+        "--speed-profile-kmh",
+        help="speed changing within the drive: km/h at equally spaced instants, e.g. 100,30",
+    )
+    real.add_argument(
         "--pothole",
         action="append",
         default=[],
@@ -199,6 +203,16 @@ def _event(text: str) -> RoadEvent:
         raise UsageError(f"--pothole: {exc}") from None
 
 
+def _speeds(text: str | None) -> tuple[float, ...]:
+    """``--speed-profile-kmh 100,30``."""
+    if not text:
+        return ()
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--speed-profile-kmh: {text!r} is not comma-separated km/h") from None
+
+
 def _simulate(args) -> int:
     output_file(args.out, "--out")
     _check_sensor_corner(args)
@@ -211,6 +225,7 @@ def _simulate(args) -> int:
             speed_kmh=args.speed_kmh,
             coherence_model=args.coherence,
             events=tuple(_event(e) for e in args.pothole),
+            speed_profile_kmh=_speeds(args.speed_profile_kmh),
         ),
         sensors=SensorSpec(
             fs_hz=args.fs,

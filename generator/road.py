@@ -135,6 +135,11 @@ class RoadSpec:
         0.0625 against 0.06 at 4, then far more coherence at short wavelengths).
     events : tuple of RoadEvent
         Discrete obstacles on the road, the same in every drive (none by default).
+    speed_profile_kmh : tuple of float
+        Speed that changes within the drive (km/h): values at equally spaced
+        instants from its start to its end, linear in between (acceleration and
+        braking); empty (the default): ``speed_kmh`` throughout. Such drives take
+        the time-domain path of :mod:`generator.driven`.
     """
 
     road_class: str = "B"
@@ -143,8 +148,18 @@ class RoadSpec:
     coherence_cycles: float = 0.25
     coherence_model: str = "ammon"
     events: tuple[RoadEvent, ...] = ()
+    speed_profile_kmh: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        profile = tuple(float(v) for v in self.speed_profile_kmh)
+        object.__setattr__(self, "speed_profile_kmh", profile)
+        if profile and (len(profile) < 2 or not all(np.isfinite(v) and v >= 5 for v in profile)):
+            raise ParameterError(
+                "speed_profile_kmh needs at least 2 speeds of 5 km/h or more, got "
+                f"{self.speed_profile_kmh}"
+            )
+        if profile and self.events:
+            raise ParameterError("road events on a drive of changing speed are not simulated")
         object.__setattr__(self, "road_class", str(self.road_class).upper())
         if self.road_class not in ISO8608_GD_N0_M3:
             raise ParameterError(

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
+from generator.driven import driven_outputs
 from generator.model import StateSpace, corner_geometry, state_space, transfer_function
 from generator.nonlinear import DamperSpec, correction
 from generator.params import ParameterError, VehicleParams
@@ -347,6 +348,7 @@ class Drive:
 
 _CHUNK = 32  # drives per vectorised block: bounds memory at 60 s / 200 Hz to ~30 MB
 _NONLINEAR_CHUNK = 128  # drives integrated together: ~300 MB of road at 60 s / 200 Hz
+_DRIVEN_CHUNK = 8  # drives of changing speed together: ~40 MB of road splines each
 
 MAX_DRIVE_SAMPLES = 2**21
 """Most samples per drive (about 2.9 h at 200 Hz; its transfer function over the
@@ -420,7 +422,9 @@ def simulate_drives(
     sensors : SensorSpec, optional
         Sample rate, noise, gains and AC coupling (200 Hz, ideal sensors by default).
     dampers : DamperSpec, optional
-        Nonlinear dampers and tyre lift-off (linear by default). A nonlinear car
+        Nonlinear dampers and tyre lift-off (linear by default); not with a
+        ``road.speed_profile_kmh``, whose drives take the time-domain path of
+        :mod:`generator.driven`. A nonlinear car
         is the exact linear response plus the departure integrated in time by
         :func:`generator.nonlinear.correction`, about 100x slower; a linear one
         takes the exact spectral path alone.
@@ -468,11 +472,20 @@ def simulate_drives(
         )
         bump_response = np.einsum("fpm,mf->pf", h, bumps)
     nonlinear = dampers is not None and not dampers.linear
-    chunk = _NONLINEAR_CHUNK if nonlinear else _CHUNK
+    driven = bool(road.speed_profile_kmh)
+    if driven and nonlinear:
+        raise ParameterError("nonlinear dampers on a drive of changing speed are not simulated")
+    chunk = _NONLINEAR_CHUNK if nonlinear else _DRIVEN_CHUNK if driven else _CHUNK
     drives = []
     for first in range(0, n_drives, chunk):
-        phasors = draw_phasors(rng, min(chunk, n_drives - first), n)
-        spectra = g[0] * phasors[:, 0, None] + g[1] * phasors[:, 1, None]  # (chunk, p, nf)
+        count = min(chunk, n_drives - first)
+        if driven:
+            timed, z = driven_outputs(params, road, count, n, sensors.fs_hz, names, rng)
+            spectra = np.fft.rfft(timed, axis=-1)
+        else:
+            phasors = draw_phasors(rng, count, n)
+            spectra = g[0] * phasors[:, 0, None] + g[1] * phasors[:, 1, None]  # (chunk, p, nf)
+            z = road_profiles(weights, phasors, n, sensors.fs_hz)[0] if keep_road else None
         if road.events:
             spectra += bump_response
         if nonlinear:
@@ -489,9 +502,10 @@ def simulate_drives(
             sensors.add_spectra(rng, measured, n)
         acc = sensors.digitise(np.fft.irfft(measured, n=n, axis=-1))
         model = np.fft.irfft(spectra, n=n, axis=-1) if outputs else None
-        z = road_profiles(weights, phasors, n, sensors.fs_hz)[0] if keep_road else None
         if z is not None and road.events:
             z += np.fft.irfft(bumps, n=n, axis=-1).T
+        if not keep_road:
+            z = None
         for k in range(acc.shape[0]):
             groups = {}
             if model is not None:
