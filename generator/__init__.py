@@ -9,12 +9,13 @@
 import gymnasium
 
 from generator import presets
+from generator.hold import discretise, run
 from generator.modal import LABELS, Mode, modal_analysis, modes_by_label
 from generator.model import matrices, state_space
 from generator.nonlinear import DamperSpec, equivalent_linear
 from generator.params import CORNERS, MagicFormulaPressureLaw, ParameterError, VehicleParams
 from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights
-from generator.simulate import Drive, SensorSpec, discretise, run, simulate_drive, simulate_drives
+from generator.simulate import Drive, SensorSpec, simulate_drive, simulate_drives
 
 __version__ = "0.1.0"
 

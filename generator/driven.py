@@ -14,7 +14,7 @@ same generator, with distance for time: :func:`generator.road.track_weights` at
 a time grid :data:`OVERSAMPLE` times the sample rate by cubic interpolation (the
 profile's shortest wave, 10 cm, spans 20 samples: interpolation error below 1e-5 of
 its amplitude), and the linear car responds exactly to that input taken as
-piecewise linear (:func:`generator.simulate.run`). The car starts at rest
+piecewise linear (:func:`generator.hold.run`). The car starts at rest
 :data:`WARMUP_S` before the record, at the profile's first speed; the outputs come
 to the sample rate through a zero-phase anti-alias FIR
 (``scipy.signal.resample_poly``), as a measuring system's would.
@@ -28,6 +28,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import resample_poly
 
+from generator.hold import discretise, run
 from generator.model import state_space
 from generator.params import VehicleParams
 from generator.road import RoadSpec, draw_phasors, track_weights
@@ -82,8 +83,6 @@ def driven_outputs(
     road_m : ndarray, shape (n_drives, n, 4)
         Road height under fl, fr, rl, rr at the sample instants (m).
     """
-    from generator.simulate import discretise, run  # the simulator imports this module
-
     duration = n / fs_hz
     warm, tail = round(WARMUP_S * fs_hz) * OVERSAMPLE, round(TAIL_S * fs_hz) * OVERSAMPLE
     t = (np.arange(-warm, n * OVERSAMPLE + tail)) / (fs_hz * OVERSAMPLE)
