@@ -80,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--val-cars", type=whole_number(1), default=150)
     parser.add_argument("--test-cars", type=whole_number(1), default=150)
     parser.add_argument("--epochs", type=whole_number(1), default=200)
+    parser.add_argument(
+        "--time-domain-cars",
+        type=whole_number(0),
+        default=100,
+        help="cars of the dampers' test fleet simulated again in time, to pair with the "
+        "equivalent-linear drives (0: none)",
+    )
     parser.add_argument("--workers", type=whole_number(1), default=os.cpu_count() or 1)
     parser.add_argument("--cache-dir", default=".cache/datasets")
     args = parser.parse_args(argv)
@@ -124,7 +131,26 @@ def main(argv: list[str] | None = None) -> int:
         "[shift against the plain test fleet, points]."
     )
     print("effects (FleetRanges): " + "; ".join(f"{k} {v}" for k, v in EFFECTS.items()))
+    if args.time_domain_cars:
+        _equivalent_against_time_domain(args, split, arrays, models)
     return 0
+
+
+def _equivalent_against_time_domain(args: Any, split: Any, arrays: Any, models: dict) -> None:
+    """The same cars and drives with the dampers equivalent-linear and integrated in time."""
+    cars = min(args.time_domain_cars, args.test_cars)
+    timed = {**EFFECTS["dampers"], "time_domain_dampers": True}
+    paths = {
+        "equivalent-linear": arrays(split("cal_test", cars, EFFECTS["dampers"])),
+        "time domain": arrays(split("cal_test", cars, timed)),
+    }
+    print(f"\nThe dampers' first {cars} test cars, the same drives on both paths:\n")
+    print("| trained on | dampers | false alarms % | right tyre 10-20 % | right tyre 20-50 % |")
+    print("|---|---|---|---|---|")
+    for model_name, model in models.items():
+        for path, (x, r, loss) in paths.items():
+            score = tyre_scores(loss, model.predict_low(x, r), model.predict_loss(x, r))
+            print(f"| {model_name} | {path} | " + " | ".join(_cells(_rates(score), None)) + " |")
 
 
 if __name__ == "__main__":

@@ -127,6 +127,13 @@ class FleetRanges:
     coherence_models : tuple of str
         Left/right road coherence of each drive (:class:`generator.road.RoadSpec`),
         drawn with equal probability.
+    speed_change_kmh : (float, float)
+        How much the speed changes within a drive (km/h, negative: braking), drawn
+        per drive: from the drive's speed to that plus the change, linearly, at
+        least 5 km/h (:mod:`generator.driven`).
+    time_domain_dampers : bool
+        Integrate nonlinear dampers in time (:func:`generator.nonlinear.correction`)
+        instead of taking the equivalent-linear car: exact, about 100 times slower.
 
     Each of the last group is drawn only when its range is not its default, so a
     fleet without them is bit for bit the fleet before they existed.
@@ -155,11 +162,13 @@ class FleetRanges:
     sensor_forward_m: tuple[float, float] = (0.0, 0.0)
     sensor_inboard_m: tuple[float, float] = (0.0, 0.0)
     coherence_models: tuple[str, ...] = ("ammon",)
+    speed_change_kmh: tuple[float, float] = (0.0, 0.0)
+    time_domain_dampers: bool = False
 
     def __post_init__(self) -> None:
         for model in self.coherence_models or ("",):
             RoadSpec(coherence_model=model)
-        positions = ("sensor_forward_m", "sensor_inboard_m")
+        positions = ("sensor_forward_m", "sensor_inboard_m", "speed_change_kmh")
         for name in (
             "rebound_ratio",
             "knee_mps",
@@ -208,13 +217,14 @@ REALISTIC_EFFECTS: dict[str, dict[str, Any]] = {
     "12-bit ADC": {"lsb_mps2": 4 * 9.80665 / 4096, "full_scale_mps2": 2 * 9.80665},
     "sensor positions": {"sensor_forward_m": (-0.15, 0.15), "sensor_inboard_m": (0.1, 0.4)},
     "road coherence": {"coherence_models": ("exponential",)},
+    "changing speed": {"speed_change_kmh": (-40.0, 40.0)},
 }
 """Plausible ranges of the realistic effects, by name, as :class:`FleetRanges` fields:
 dampers with rebound ratio 1-2 and a blow-off knee at 0.1-0.3 m/s (slope 0.3-0.6
 above it); a MEMS sensor's noise floor (50-300 ug/sqrt(Hz) over 100 Hz) and 1/f
 drift; a 12-bit ADC over +-2 g; sensors 0.1-0.4 m inboard of the wheels and up to
 0.15 m before or behind them, the diagnosis not told; the exponential left/right
-road coherence."""
+road coherence; the speed changing by up to 40 km/h within a drive."""
 
 
 def realistic_fleet(**changes: Any) -> FleetRanges:
@@ -281,6 +291,7 @@ class Drive:
     noise_mps2: float = 0.0
     drift_mps2: float = 0.0
     coherence_model: str = "ammon"
+    speed_change_kmh: float = 0.0
 
 
 def _uniform(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
@@ -299,6 +310,7 @@ def _drive(rng: np.random.Generator, r: FleetRanges, tyres: tuple[float, ...]) -
         noise_mps2=_uniform(rng, r.noise_mps2),
         drift_mps2=_uniform(rng, r.drift_mps2),
         coherence_model=_choice(rng, r.coherence_models),
+        speed_change_kmh=_uniform(rng, r.speed_change_kmh),
     )
 
 
@@ -388,15 +400,28 @@ class CalibratedCar:
             dx_m=self.sensor_offsets_m[0],
             dy_m=self.sensor_offsets_m[1],
         )
+        profile = ()
+        if drive.speed_change_kmh:
+            profile = (drive.speed_kmh, max(drive.speed_kmh + drive.speed_change_kmh, 5.0))
         road = RoadSpec(
             road_class=drive.road_class,
             speed_kmh=drive.speed_kmh,
             coherence_model=drive.coherence_model,
+            speed_profile_kmh=profile,
         )
-        # The damper rates' RMS needs no finer frequency grid than a 10 s drive's.
-        params = equivalent_linear(params, self.dampers, road, config.fs_hz, duration_s=10.0)
+        dampers = None
+        if r.time_domain_dampers:
+            dampers = self.dampers
+        else:  # the damper rates' RMS needs no finer frequency grid than a 10 s drive's
+            params = equivalent_linear(params, self.dampers, road, config.fs_hz, duration_s=10.0)
         acc = simulate_drives(
-            params, 1, road=road, sensors=sensors, duration_s=config.duration_s, seed=rng
+            params,
+            1,
+            road=road,
+            sensors=sensors,
+            dampers=dampers,
+            duration_s=config.duration_s,
+            seed=rng,
         )[0].acc
         return np.clip(acc, -ACC_BOUND, ACC_BOUND).astype(np.float32)
 
