@@ -94,16 +94,22 @@ def _study_parser(sub) -> None:
 
 
 def _print_table(analysis: Analysis) -> None:
-    head = f"{'mode':10s} {'band':5s} {'f_hz':>8s} {'zeta':>7s} {'energy_%':>9s} {'own_%':>7s}"
+    head = (
+        f"{'mode':10s} {'band':5s} {'f_hz':>8s} {'+-f_std':>8s} {'zeta':>7s} {'+-std':>6s} "
+        f"{'energy_%':>9s} {'own_%':>7s}"
+    )
     print(f"{head}   shape fl/fr/rl/rr")
     for mode in analysis.modes:
         shape = " ".join(f"{v:+.2f}" for v in mode.shape)
         label = (mode.label or "-") + ("*" if mode.merged else "")
         values = (
-            f"{mode.f_hz:8.3f} {mode.zeta:7.3f} {mode.energy_pct:9.2f} {mode.energy_own_pct:7.2f}"
+            f"{mode.f_hz:8.3f} {mode.f_std_hz:8.3f} {mode.zeta:7.3f} {mode.zeta_std:6.3f} "
+            f"{mode.energy_pct:9.2f} {mode.energy_own_pct:7.2f}"
         )
         print(f"{label:10s} {mode.band:5s} {values}   {shape}")
-    print(f"{'residual':10s} {'':5s} {'':8s} {'':7s} {'':9s} {analysis.residual_pct:7.2f}")
+    blank = f"{'':8s} {'':8s} {'':7s} {'':6s} {'':9s}"
+    print(f"{'residual':10s} {'':5s} {blank} {analysis.residual_pct:7.2f}")
+    print("+-f_std, +-std: standard deviations of f_hz and zeta (jackknife over 8 blocks)")
     print("own_%: the part of energy_% no other listed mode also reports; own_% + residual = 100")
     if any(m.merged for m in analysis.modes):
         print("* one identified mode for both wheels of an axle (near-degenerate pair)")
@@ -136,7 +142,7 @@ def _ssi(args) -> int:
     if resampled:
         warn(recording.source, resampled)
     try:
-        analysis = analyse(acc, fs_hz, method=args.method)
+        analysis = analyse(acc, fs_hz, method=args.method, uncertainty=args.method == "cov")
     except IdentificationError as exc:
         raise IdentificationError(f"{recording.source}: {exc}") from None
     if args.plot_dir:

@@ -50,6 +50,9 @@ class IdentifiedMode:
         Body-pattern share or wheel-template MAC behind the label (-); NaN unlabelled.
     merged : bool
         The mode stands for both wheels of an axle (near-degenerate pair).
+    f_std_hz, zeta_std : float
+        Standard deviations of :attr:`f_hz` (Hz) and :attr:`zeta` (-) from the
+        jackknife over blocks (:mod:`features.uncertainty`); NaN unless asked for.
     """
 
     label: str | None
@@ -61,6 +64,8 @@ class IdentifiedMode:
     energy_own_pct: float
     purity: float
     merged: bool
+    f_std_hz: float = float("nan")
+    zeta_std: float = float("nan")
 
     def to_dict(self) -> dict[str, object]:
         """JSON view with the CLI's keys."""
@@ -73,6 +78,8 @@ class IdentifiedMode:
             "energy_pct": self.energy_pct,
             "energy_own_pct": self.energy_own_pct,
             "merged": self.merged,
+            "f_std_hz": None if np.isnan(self.f_std_hz) else self.f_std_hz,
+            "zeta_std": None if np.isnan(self.zeta_std) else self.zeta_std,
         }
 
 
@@ -123,6 +130,7 @@ def analyse(
     bands: Sequence[Band] = DEFAULT_BANDS,
     geometry: BodyGeometry | None = None,
     self_calibrate: bool = True,
+    uncertainty: bool = False,
 ) -> Analysis:
     """Identify, label and weigh the modes of a four-corner acceleration record.
 
@@ -141,6 +149,9 @@ def analyse(
     self_calibrate : bool
         Divide out the sensors' relative gains estimated from the rigid-body
         constraint (:func:`features.identify.identify`).
+    uncertainty : bool
+        Give the modes their frequency and damping standard deviations
+        (:mod:`features.uncertainty`).
 
     Returns
     -------
@@ -154,7 +165,13 @@ def analyse(
     ['bounce', 'pitch', 'roll']
     """
     ident = identify(
-        acc, fs_hz, method=method, bands=bands, geometry=geometry, self_calibrate=self_calibrate
+        acc,
+        fs_hz,
+        method=method,
+        bands=bands,
+        geometry=geometry,
+        self_calibrate=self_calibrate,
+        uncertainty=uncertainty,
     )
     detrended = ident.detrended
     total = float(np.sum(np.var(detrended, axis=0)))
@@ -178,6 +195,8 @@ def analyse(
                     energy_own_pct=float(shares[k] * own[k]) / len(labels),
                     purity=labelling.purity.get(label, float("nan")),
                     merged=label in labelling.merged,
+                    f_std_hz=mode.f_std_hz,
+                    zeta_std=mode.zeta_std,
                 )
             )
     modes.sort(key=lambda m: (m.f_hz, m.label or ""))

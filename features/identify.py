@@ -11,7 +11,7 @@ gives the same modes.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from features.ssi import (
     ssi_cov_from_correlations,
 )
 from features.stabilization import Mode, Stabilization, stabilize
+from features.uncertainty import with_uncertainty
 
 
 @dataclass(frozen=True)
@@ -181,31 +182,48 @@ def _identify_band(
     band: Band,
     criteria: Criteria | None,
     geometry: BodyGeometry,
+    uncertainty: bool = False,
 ) -> BandIdentification:
     corners = y.shape[1] == 4
     maps = output_maps(band.space, geometry) if corners else None
     i = band.block_rows()
     if method == "cov":
-        # One correlation of the corner channels, mapped to the band's outputs (the
-        # same numbers as the outputs' own correlations; for three outputs of four
-        # channels 2.5x faster: OpenBLAS multiplies 4 x m by m x 4 matrices much
-        # faster than 3 x m by m x 3).
-        r = output_correlations(y, band.lag_offset() + 2 * i)
-        if band.decouple_axles and corners:
-            r = axle_decoupled(r, geometry)
-        if maps is not None:
-            r = maps[0] @ r @ maps[0].T
-        weights = None
-        if band.weighting == "cva":
-            weights = biased_correlations(y if maps is None else y @ maps[0].T, i - 1)
-        ssi = ssi_cov_from_correlations(r, band.fs_hz, i, band.orders, band.lag_offset(), weights)
+        ssi = band_ssi_cov(y, band, geometry, band.orders)
     else:
         ssi = run_ssi(y if maps is None else y @ maps[0].T, band.fs_hz, method, i, band.orders)
     if maps is not None:
         ssi = map_outputs(ssi, maps[1])
-    return BandIdentification(
-        band, band.fs_hz, y, ssi, stabilize(ssi, band, criteria, geometry=geometry)
-    )
+    stabilization = stabilize(ssi, band, criteria, geometry=geometry)
+    if uncertainty and method == "cov" and stabilization.modes:
+        modes = with_uncertainty(
+            stabilization.modes, y, lambda part: band_ssi_cov(part, band, geometry, band.orders)
+        )
+        stabilization = replace(stabilization, modes=modes)
+    return BandIdentification(band, band.fs_hz, y, ssi, stabilization)
+
+
+def band_ssi_cov(
+    y: np.ndarray, band: Band, geometry: BodyGeometry, orders: Sequence[int]
+) -> SsiResult:
+    """SSI-cov of a band signal ``y`` (m, l) in the band's output space, at ``orders``.
+
+    One correlation of the corner channels, mapped to the band's outputs (the same
+    numbers as the outputs' own correlations; for three outputs of four channels
+    2.5x faster: OpenBLAS multiplies 4 x m by m x 4 matrices much faster than
+    3 x m by m x 3).
+    """
+    corners = y.shape[1] == 4
+    maps = output_maps(band.space, geometry) if corners else None
+    i = band.block_rows()
+    r = output_correlations(y, band.lag_offset() + 2 * i)
+    if band.decouple_axles and corners:
+        r = axle_decoupled(r, geometry)
+    if maps is not None:
+        r = maps[0] @ r @ maps[0].T
+    weights = None
+    if band.weighting == "cva":
+        weights = biased_correlations(y if maps is None else y @ maps[0].T, i - 1)
+    return ssi_cov_from_correlations(r, band.fs_hz, i, orders, band.lag_offset(), weights)
 
 
 @one_blas_thread
@@ -217,6 +235,7 @@ def identify(
     criteria: Criteria | None = None,
     geometry: BodyGeometry | None = None,
     self_calibrate: bool = True,
+    uncertainty: bool = False,
 ) -> Identification:
     """Identify the physical modes of an acceleration record, band by band.
 
@@ -243,6 +262,10 @@ def identify(
         in the first wheel-space band's signal (:func:`features.gains.relative_gains`)
         and divide them out of every band before SSI; a record whose estimate is
         implausible is used as measured.
+    uncertainty : bool
+        Give every mode of an SSI-cov band the standard deviations of its
+        frequency and damping ratio (:mod:`features.uncertainty`; 8 more SSI runs
+        a band).
 
     Returns
     -------
@@ -281,7 +304,7 @@ def identify(
         signals = [y @ to_corners for y in signals]
         detrended = detrended @ to_corners
     results = tuple(
-        _identify_band(y, method, band, criteria, geometry)
+        _identify_band(y, method, band, criteria, geometry, uncertainty)
         for y, band in zip(signals, bands, strict=True)
     )
     modes = tuple(sorted((m for r in results for m in r.modes), key=lambda m: m.f_hz))

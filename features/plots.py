@@ -131,12 +131,23 @@ def draw_stabilization(ax: Any, view: BandView, xlim: tuple[float, float]) -> An
     return twin
 
 
+def _listing(mode: object) -> str:
+    """``f Hz, zeta z`` of a selected mode, with +- one standard deviation when known."""
+    f, z = mode.f_hz, mode.zeta  # type: ignore[attr-defined]
+    f_std, z_std = mode.f_std_hz, mode.zeta_std  # type: ignore[attr-defined]
+    if np.isfinite(f_std):
+        return f"{f:.2f} \u00b1 {f_std:.2f} Hz, \u03b6 {z:.2f} \u00b1 {z_std:.2f}"
+    return f"{f:.2f} Hz, \u03b6 {z:.2f}"
+
+
 def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
     """Draw the stabilization diagrams of all bands to a PNG file.
 
     Each band gets a panel (:func:`draw_stabilization`) from 0 Hz to its
     anti-alias edge, with the selected modes as vertical lines, listed with
-    frequency and damping ratio.
+    frequency and damping ratio; a mode with a frequency standard deviation
+    (:mod:`features.uncertainty`) gets its 95 % interval as a shaded band and in
+    the listing.
 
     Parameters
     ----------
@@ -161,9 +172,19 @@ def plot_stabilization(result: IdentificationView, path: str | Path) -> Path:
             ax.axvline(
                 mode.f_hz, color="tab:red", lw=1.0, label="selected mode" if k == 0 else None
             )
+            if np.isfinite(mode.f_std_hz):
+                half = 1.96 * mode.f_std_hz
+                ax.axvspan(
+                    mode.f_hz - half,
+                    mode.f_hz + half,
+                    color="tab:red",
+                    alpha=0.12,
+                    lw=0,
+                    label="95 % interval" if k == 0 else None,
+                )
         if modes:
             # Close modes would overprint labels at their lines: list them in a box instead.
-            listing = "\n".join(f"{m.f_hz:.2f} Hz, \u03b6 {m.zeta:.2f}" for m in modes)
+            listing = "\n".join(_listing(m) for m in modes)
             ax.text(
                 0.02,
                 0.98,

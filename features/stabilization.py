@@ -69,6 +69,9 @@ class Mode:
     index : int
         Index of that pole in ``models[...].mu`` of that order, so that its
         ``(A, C, G)`` and eigenvector can be used for modal energy.
+    f_std_hz, zeta_std : float
+        Standard deviations of the frequency (Hz) and damping ratio (-) estimates
+        (:func:`features.uncertainty.with_uncertainty`); NaN when not asked for.
     """
 
     band: str
@@ -80,6 +83,8 @@ class Mode:
     zeta_spread: float
     order: int
     index: int
+    f_std_hz: float = float("nan")
+    zeta_std: float = float("nan")
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,8 @@ def test_json_output_and_plots(cli, tmp_path):
     for mode in out["modes"]:
         assert set(mode["shape"]) == {"fl", "fr", "rl", "rr"}
         assert 0 < mode["zeta"] < 0.6
+        # Per-mode uncertainty (jackknife): a few per cent of the frequency, at 60 s.
+        assert 0 < mode["f_std_hz"] < 0.3 * mode["f_hz"] and 0 < mode["zeta_std"] < 0.5
     # The JSON carries the analysis of the file itself: the same shares in-process.
     recording = read_recording(path)
     direct = {m.label: m.energy_pct for m in analyse(recording.acc, 200.0).modes if m.label}
