@@ -28,17 +28,22 @@ A tyre that lifts off carries no force: its total force, static load included,
 is ``W + f`` with ``f`` the linear tyre force, bounded below by zero through a
 softplus ``eps log(1 + exp((W + f) / eps))`` of width ``eps = 1 %`` of the
 static load ``W``: within ``1e-30 W`` of the linear tyre while the tyre carries
-more than 70 % of its load, exactly zero force in the air.
+more than 70 % of its load, and below ``1e-17 W`` once the linear tyre would pull
+with 40 % of it.
 
 Time-domain path
 ----------------
-:func:`integrate` steps the 14 states of all drives of a block together with
-the classical fourth-order Runge-Kutta method at ``substeps`` steps per sample.
-The road is the simulator's periodic multisine, evaluated exactly at every
-Runge-Kutta stage by an inverse FFT at ``2 substeps`` times the sample rate. The
-car starts at rest ``warmup_s`` before the record, on the end of the periodic
-road, so that the record begins in the road's steady state, as a spectral drive
-does.
+:func:`correction` integrates only the departure from the linear car: the linear
+car's response to the periodic road is exact in the frequency domain, and the
+difference ``e = q - q_lin`` obeys the linear equations driven by the nonlinear
+forces ``F(v) - c v`` and the tyres' departure, evaluated on the full car. All
+drives of a block step together, with the classical fourth-order Runge-Kutta
+method at :data:`SUBSTEPS` steps per sample, the linear car's damper rates and
+tyre forces taken exactly at every stage from an inverse FFT at twice that rate.
+The departure starts from zero (the linear car's steady state) ``warmup_s`` before
+the record, on the end of the periodic road, so that the record begins in the
+road's steady state as a spectral drive does. For a linear car it is zero and
+costs nothing.
 """
 
 from __future__ import annotations
