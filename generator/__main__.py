@@ -23,7 +23,12 @@ from common.cli import (
 from common.errors import ProjectError
 from features.recording import Recording, write_recording
 from generator import presets
-from generator.calibration import CalibratedConfig, FleetRanges, generate_calibrated
+from generator.calibration import (
+    CalibratedConfig,
+    FleetRanges,
+    generate_calibrated,
+    realistic_fleet,
+)
 from generator.dataset import STORES, DatasetConfig, generate, save
 from generator.fleet import VEHICLE_CLASSES, draw_car
 from generator.modal import modal_analysis
@@ -149,6 +154,13 @@ def _parser() -> ArgumentParser:
         default=",".join(VEHICLE_CLASSES),
         help="with --reference-drives: comma-separated classes of the fleet",
     )
+    data.add_argument(
+        "--realistic-effects",
+        action="store_true",
+        help="with --reference-drives: randomise nonlinear dampers, the sensors' noise floor, "
+        "drift, ADC and positions, the road coherence and changing speed "
+        "(generator.calibration.REALISTIC_EFFECTS)",
+    )
     data.add_argument("--backend", choices=("local", "dask"), default="local")
     data.add_argument("--scheduler", help="address of a running Dask scheduler")
     return parser
@@ -268,7 +280,9 @@ def _calibrated_dataset(args) -> int:
         tests_per_car=args.tests_per_car,
         duration_s=args.duration_s,
         fs_hz=args.fs,
-        ranges=FleetRanges(classes=classes, sensor_highpass_hz=args.sensor_highpass_hz),
+        ranges=(realistic_fleet if args.realistic_effects else FleetRanges)(
+            classes=classes, sensor_highpass_hz=args.sensor_highpass_hz
+        ),
     )
     output_file(args.out, "--out")
     bar = tqdm(total=config.episodes, unit="episode", desc="drives", file=sys.stderr, delay=1.0)
@@ -293,6 +307,8 @@ def _dataset(args) -> int:
     _check_sensor_corner(args)
     if args.reference_drives:
         return _calibrated_dataset(args)
+    if args.realistic_effects:
+        raise UsageError("--realistic-effects goes with --reference-drives (calibrated datasets)")
     config = DatasetConfig(
         episodes=args.episodes,
         seed=args.seed,

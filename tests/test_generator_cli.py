@@ -112,6 +112,10 @@ def test_simulate_takes_the_realistic_effects_as_the_library_does(cli, tmp_path)
         (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "-1"], ["--sensor-highpass-hz"]),
         (["simulate", "--out", "x.csv", "--sensor-highpass-hz", "x"], ["--sensor-highpass-hz"]),
         (["simulate", "--out", "x.csv", "--pothole", "30/x"], ["--pothole", "'30/x'"]),
+        (
+            ["dataset", "--out", "x.npz", "--seed", "1", "--episodes", "2", "--realistic-effects"],
+            ["--realistic-effects goes with --reference-drives"],
+        ),
         (["simulate", "--out", "x.csv", "--pothole", "30/0"], ["--pothole", "depth_m"]),
         (["simulate", "--out", "x.csv", "--rebound-ratio", "5"], ["rebound_ratio"]),
         (["simulate", "--out", "x.csv", "--sensor-positions", "fl=0/0"], ["no position for fr"]),
