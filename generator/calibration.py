@@ -168,15 +168,8 @@ class FleetRanges:
     def __post_init__(self) -> None:
         for model in self.coherence_models or ("",):
             RoadSpec(coherence_model=model)
-        positions = ("sensor_forward_m", "sensor_inboard_m", "speed_change_kmh")
-        for name in (
-            "rebound_ratio",
-            "knee_mps",
-            "blowoff_slope",
-            "noise_mps2",
-            "drift_mps2",
-            *positions,
-        ):
+        spans = ("rebound_ratio", "knee_mps", "blowoff_slope", "noise_mps2", "drift_mps2")
+        for name in (*spans, "sensor_forward_m", "sensor_inboard_m", "speed_change_kmh"):
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ParameterError(f"{name} must satisfy low <= high, got {(lo, hi)}")

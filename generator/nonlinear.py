@@ -118,10 +118,14 @@ class DamperSpec:
             raise ParameterError(f"transition_mps must be positive, got {self.transition_mps}")
 
     @property
+    def digressive(self) -> bool:
+        """Whether a knee bends the characteristic (a finite knee, a slope below 1)."""
+        return bool(np.isfinite(self.knee_mps) and self.blowoff_slope < 1.0)
+
+    @property
     def linear(self) -> bool:
         """Whether the car stays exactly linear (the spectral simulator applies)."""
-        digressive = np.isfinite(self.knee_mps) and self.blowoff_slope < 1.0
-        return self.rebound_ratio == 1.0 and not digressive and not self.tyre_liftoff
+        return self.rebound_ratio == 1.0 and not self.digressive and not self.tyre_liftoff
 
     def force(self, damping_ns_per_m: np.ndarray | float, v_mps: np.ndarray) -> np.ndarray:
         """Damper force ``F(v)`` (N) resisting the extension rate ``v_mps`` (m/s)."""
@@ -132,8 +136,7 @@ class DamperSpec:
     def departure(self, damping_ns_per_m: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
         """``F(v) - c v`` (N), the departure from the linear damper, in few operations."""
         v = v_mps
-        digressive = np.isfinite(self.knee_mps) and self.blowoff_slope < 1.0
-        if digressive:  # g(v) = beta v + (1 - beta) v_k tanh(v / v_k)
+        if self.digressive:  # g(v) = beta v + (1 - beta) v_k tanh(v / v_k)
             g = np.tanh(v * (1.0 / self.knee_mps))
             g *= (1.0 - self.blowoff_slope) * self.knee_mps
             g += self.blowoff_slope * v

@@ -22,12 +22,15 @@ simulated exactly under a first-order hold by :func:`generator.hold.run`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from features.errors import IdentificationError
+from features.preprocess import BodyGeometry
 from generator.driven import driven_outputs
-from generator.model import corner_geometry, state_space, transfer_function
+from generator.model import state_space, transfer_function
 from generator.nonlinear import DamperSpec, correction
 from generator.params import ParameterError, VehicleParams
 from generator.road import RoadSpec, draw_phasors, road_profiles, track_weights, unit_phasors
@@ -121,22 +124,18 @@ class SensorSpec:
     def placement(self, params: VehicleParams) -> np.ndarray | None:
         """``T`` (4 x 4): the sensors' accelerations from the corners'; None on the corners.
 
-        The body is rigid, so a point ``(a, b)`` (rearward of the centre of mass and
-        to the left) moves with heave, pitch and roll as ``[1, a, b]``.
+        The body is rigid: the inverse of the map that reads sensors as corners
+        (:meth:`features.preprocess.BodyGeometry.sensor_to_corners`).
         """
         if not any(self.dx_m) and not any(self.dy_m):
             return None
-        corners = corner_geometry(params)[:, :3]
-        sensors = corners.copy()
-        sensors[:, 1] -= np.asarray(self.dx_m, dtype=float)
-        sensors[:, 2] -= np.sign(corners[:, 2]) * np.asarray(self.dy_m, dtype=float)
-        if np.linalg.matrix_rank(sensors, tol=1e-6) < 3:
-            raise ParameterError("the four sensors lie on one line")
-        return sensors @ np.linalg.pinv(corners)
-
-    def adds_spectra(self) -> bool:
-        """Whether noise or drift spectra are added to the measured signal."""
-        return self.noise > 0 or self.noise_mps2 > 0 or self.drift_mps2 > 0
+        try:
+            geometry = dataclasses.replace(
+                BodyGeometry.of(params), sensor_dx_m=self.dx_m, sensor_dy_m=self.dy_m
+            )
+        except IdentificationError as exc:
+            raise ParameterError(str(exc)) from None
+        return np.linalg.inv(geometry.sensor_to_corners())
 
     def add_spectra(self, rng: np.random.Generator, measured: np.ndarray, n: int) -> None:
         """Add the relative and absolute noise and the drift to real-FFT spectra, in place.
@@ -364,8 +363,7 @@ def simulate_drives(
         if placement is not None:  # where the sensors sit, then what they do
             measured = np.einsum("ij,bjf->bif", placement, measured)
         measured = measured * response
-        if sensors.adds_spectra():
-            sensors.add_spectra(rng, measured, n)
+        sensors.add_spectra(rng, measured, n)
         acc = sensors.digitise(np.fft.irfft(measured, n=n, axis=-1))
         model = np.fft.irfft(spectra, n=n, axis=-1) if outputs else None
         if z is not None and road.events:
