@@ -42,7 +42,13 @@ from common.cli import ArgumentParser, run_main, whole_number
 from common.workers import prepare_worker
 from features.errors import FeaturesError
 from features.vector import extract_features
-from generator.calibration import CalibratedCar, CalibratedConfig, FleetRanges
+from generator.calibration import (
+    CalibratedCar,
+    CalibratedConfig,
+    FleetRanges,
+    draw_drift,
+    with_drift,
+)
 from generator.env import TyreFaultEnv
 from generator.params import CORNERS, ParameterError
 from generator.scenario import ScenarioRanges, draw_scenario
@@ -120,9 +126,7 @@ def calibrated_drive_features(
     loss = np.zeros(4)
     if spec.wheel != "none":
         loss[CORNERS.index(spec.wheel)] = spec.deflation_pct
-    common = rng.uniform(-r.temperature_pct, r.temperature_pct)
-    own = rng.uniform(-r.tyre_scatter_pct, r.tyre_scatter_pct, 4)
-    loss = 100 * (1 - (1 - loss / 100) * (1 - common / 100) * (1 - own / 100))
+    loss = with_drift(loss, *draw_drift(rng, r))
     drive = car.test_drive(loss, rng, r)
     windows = np.array([car.features(drive, config, rng) for _ in range(spec.windows)])
     return windows, refs

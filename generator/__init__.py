@@ -22,6 +22,9 @@ __version__ = "0.1.0"
 gymnasium.register(id="TyreFault-v0", entry_point="generator.env:TyreFaultEnv")
 gymnasium.register(id="TyreFaultOnline-v0", entry_point="generator.env:TyreFaultOnlineEnv")
 gymnasium.register(id="TyreFault-v1", entry_point="generator.calibrated_env:TyreFaultCalibratedEnv")
+gymnasium.register(
+    id="TyreFaultOnline-v1", entry_point="generator.calibrated_env:TyreFaultCalibratedOnlineEnv"
+)
 
 __all__ = [
     "CORNERS",

@@ -324,9 +324,19 @@ def draw_test_losses(rng: np.random.Generator, r: FleetRanges) -> np.ndarray:
         leak[:] = rng.uniform(*r.deflation_pct) + rng.uniform(-2.0, 2.0, 4)
     elif count:
         leak[rng.choice(4, size=count, replace=False)] = rng.uniform(*r.deflation_pct, count)
-    common = rng.uniform(-r.temperature_pct, r.temperature_pct)
-    own = rng.uniform(-r.tyre_scatter_pct, r.tyre_scatter_pct, 4)
-    kept = (1 - leak / 100) * (1 - common / 100) * (1 - own / 100)
+    return with_drift(leak, *draw_drift(rng, r))
+
+
+def draw_drift(rng: np.random.Generator, r: FleetRanges) -> tuple[float, np.ndarray]:
+    """What moves healthy tyres between reset and test: a common temperature shift
+    (%) and each tyre's own scatter (%, shape (4,))."""
+    common = float(rng.uniform(-r.temperature_pct, r.temperature_pct))
+    return common, rng.uniform(-r.tyre_scatter_pct, r.tyre_scatter_pct, 4)
+
+
+def with_drift(leak_pct: np.ndarray, common_pct: float, own_pct: np.ndarray) -> np.ndarray:
+    """Each tyre's loss against the reset (%): its leak, then the drift on top."""
+    kept = (1 - np.asarray(leak_pct) / 100) * (1 - common_pct / 100) * (1 - own_pct / 100)
     return 100 * (1 - kept)
 
 
@@ -435,8 +445,12 @@ class CalibratedCar:
 
     def test_drive(self, loss_pct: np.ndarray, rng: np.random.Generator, r: FleetRanges) -> Drive:
         """A drive with each tyre ``loss_pct`` below its reset pressure (%)."""
-        kept = (1 - self.reset_pct / 100) * (1 - np.asarray(loss_pct) / 100)  # against placard
-        return _drive(rng, r, tuple(float(v) for v in 100 * (1 - kept)))
+        return _drive(rng, r, self.tyres(loss_pct))
+
+    def tyres(self, loss_pct: np.ndarray) -> tuple[float, ...]:
+        """Each tyre's loss against placard (%) when ``loss_pct`` below its reset (%)."""
+        kept = (1 - self.reset_pct / 100) * (1 - np.asarray(loss_pct) / 100)
+        return tuple(float(v) for v in 100 * (1 - kept))
 
 
 def run_cars(config: CalibratedConfig, start: int, stop: int) -> dict[str, np.ndarray]:
