@@ -11,7 +11,7 @@
    body-acceleration band powers and the SSI-identified body and wheel-hop
    frequencies (paired, median over drives).
 
-    python benchmarks/nonlinear.py [--drives 64] [--pairs 8]
+    python benchmarks/nonlinear.py [--drives 512] [--pairs 8]
 """
 
 from __future__ import annotations
@@ -177,7 +177,7 @@ def _equivalent(args) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
-    parser.add_argument("--drives", type=whole_number(1), default=64)
+    parser.add_argument("--drives", type=whole_number(1), default=512)
     parser.add_argument("--pairs", type=whole_number(1), default=8)
     args = parser.parse_args(argv)
     _throughput(args)

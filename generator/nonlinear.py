@@ -40,6 +40,9 @@ forces ``F(v) - c v`` and the tyres' departure, evaluated on the full car. All
 drives of a block step together, with the classical fourth-order Runge-Kutta
 method at :data:`SUBSTEPS` steps per sample, the linear car's damper rates and
 tyre forces taken exactly at every stage from an inverse FFT at twice that rate.
+The departure is stepped in single precision: it is a fraction of each output, so
+its rounding stays far below the integration error, and float32 halves the
+cost of the two ``tanh`` per damper and stage that dominate the step.
 The departure starts from zero (the linear car's steady state) ``warmup_s`` before
 the record, on the end of the periodic road, so that the record begins in the
 road's steady state as a spectral drive does. For a linear car it is zero and
@@ -48,9 +51,11 @@ costs nothing.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft
 
 from generator.model import (
     N_DOF,
@@ -120,7 +125,7 @@ class DamperSpec:
     @property
     def digressive(self) -> bool:
         """Whether a knee bends the characteristic (a finite knee, a slope below 1)."""
-        return bool(np.isfinite(self.knee_mps) and self.blowoff_slope < 1.0)
+        return math.isfinite(self.knee_mps) and self.blowoff_slope < 1.0
 
     @property
     def linear(self) -> bool:
@@ -136,21 +141,24 @@ class DamperSpec:
     def departure(self, damping_ns_per_m: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
         """``F(v) - c v`` (N), the departure from the linear damper, in few operations."""
         v = v_mps
-        if self.digressive:  # g(v) = beta v + (1 - beta) v_k tanh(v / v_k)
-            g = np.tanh(v * (1.0 / self.knee_mps))
-            g *= (1.0 - self.blowoff_slope) * self.knee_mps
-            g += self.blowoff_slope * v
+        if self.digressive:  # g(v) - v = (1 - beta) (v_k tanh(v / v_k) - v)
+            g = np.multiply(v, 1.0 / self.knee_mps)
+            np.tanh(g, out=g)
+            g *= self.knee_mps
+            g -= v
+            g *= 1.0 - self.blowoff_slope
         else:
-            g = v
+            g = np.zeros_like(v)
         if self.rebound_ratio != 1.0:  # (1 + a tanh(v / v_t)) g(v) - v
-            a = (self.rebound_ratio - 1.0) / (self.rebound_ratio + 1.0)
-            out = np.tanh(v * (1.0 / self.transition_mps))
-            out *= a
-            out += 1.0
+            out = np.multiply(v, 1.0 / self.transition_mps)
+            np.tanh(out, out=out)
+            out *= (self.rebound_ratio - 1.0) / (self.rebound_ratio + 1.0)
+            g += v
             out *= g
-            out -= v
+            g -= v
+            out += g
         else:
-            out = g - v
+            out = g
         out *= damping_ns_per_m
         return out
 
@@ -173,11 +181,11 @@ class _Correction:
     ``e = q - q_lin`` is the departure of the coordinates from the linear car's
     exact response, ``phi(v) = F(v) - c v`` the dampers' departure from linear,
     ``psi`` the tyres', and ``v``, ``f_t`` the full car's damper extension rates
-    and linear tyre forces. All rows act on batch-last arrays, shape (7, drives).
+    and linear tyre forces. All rows act on batch-last arrays: the state
+    ``x = [e, e']``, shape (14, drives).
     """
 
-    probe_q: np.ndarray  # (15, 7) on e: -M^-1 K, then 0 for v, then the tyre forces
-    probe_v: np.ndarray  # (15, 7) on e': -M^-1 C, the damper rates D, the tyre forces
+    probe: np.ndarray  # (15, 14) on x: e'' of the linear part, the damper rates, the tyre forces
     inject: np.ndarray  # (7, 8): -M^-1 D^T for phi, M^-1 on the wheels for psi
     damping: np.ndarray  # (4, 1): nominal suspension damping (N s/m)
     loads: np.ndarray  # (4, 1): static tyre loads (N)
@@ -195,9 +203,15 @@ def _correction_system(params: VehicleParams) -> tuple[_Correction, StateSpace]:
     c_t = np.asarray(params.tyre_damping_actual_ns_per_m)
     wheels = np.eye(N_DOF)[WHEEL_DOFS]
     tyre_q, tyre_v = -k_t[:, None] * wheels, -c_t[:, None] * wheels
+    probe = np.block(
+        [
+            [-minv[:, None] * m.K, -minv[:, None] * m.C],
+            [np.zeros((4, N_DOF)), D],
+            [tyre_q, tyre_v],
+        ]
+    )
     system = _Correction(
-        probe_q=np.vstack([-minv[:, None] * m.K, np.zeros((4, N_DOF)), tyre_q]),
-        probe_v=np.vstack([-minv[:, None] * m.C, D, tyre_v]),
+        probe=probe,
         inject=np.hstack([-minv[:, None] * D.T, minv[:, None] * wheels.T]),
         damping=np.asarray(params.damper_ns_per_m, dtype=float)[:, None],
         loads=static_tyre_loads(params)[:, None],
@@ -211,19 +225,28 @@ def _correction_system(params: VehicleParams) -> tuple[_Correction, StateSpace]:
     return system, StateSpace(lin.A, lin.B, probe, probe_u, "road_disp_vel", ("probe",))
 
 
-def _oversampled(spectra: np.ndarray, n: int, factor: int) -> np.ndarray:
-    """Real-FFT ``spectra`` (b, c, n // 2 + 1) as signals at ``factor`` x the rate.
+def _oversampled(
+    h_probe: np.ndarray, road_in: np.ndarray, n: int, factor: int, block: int = 32
+) -> np.ndarray:
+    """The linear car's probe signals at ``factor`` x the sample rate.
 
-    Returns float32 samples of shape (n factor, c, b): single precision halves
-    the largest array of the integration and is far finer than its error.
+    ``h_probe`` (nf, 8, 8) applied to the real-FFT road ``road_in`` (b, 8, nf),
+    then inverse-transformed, ``block`` drives at a time to keep the complex
+    intermediates small. Returns float32 samples of shape (n factor, 8, b):
+    single precision halves the largest array of the integration and is far
+    finer than its error.
     """
-    nf = spectra.shape[-1]
-    big = np.zeros((*spectra.shape[:-1], n * factor // 2 + 1), dtype=complex)
-    big[..., :nf] = spectra
-    if n % 2 == 0:  # the Nyquist bin of n samples is a cosine: split it over +-f
-        big[..., nf - 1] *= 0.5
-    signals = np.fft.irfft(big, n=n * factor, axis=-1) * factor
-    return np.ascontiguousarray(signals.transpose(2, 1, 0), dtype=np.float32)
+    nf, n_drives = road_in.shape[-1], road_in.shape[0]
+    out = np.empty((n * factor, h_probe.shape[1], n_drives), dtype=np.float32)
+    big = np.zeros((min(block, n_drives), h_probe.shape[1], n * factor // 2 + 1), np.complex64)
+    for j in range(0, n_drives, block):
+        part = big[: min(block, n_drives - j)]
+        part[..., :nf] = np.einsum("fpm,bmf->bpf", h_probe, road_in[j : j + block])
+        part[..., :nf] *= factor
+        if n % 2 == 0:  # the Nyquist bin of n samples is a cosine: split it over +-f
+            part[..., nf - 1] *= 0.5
+        out[..., j : j + block] = scipy.fft.irfft(part, n=n * factor, axis=-1).transpose(2, 1, 0)
+    return out
 
 
 def correction(
@@ -290,54 +313,61 @@ def correction(
     h_probe = transfer_function(to_probe, f)  # (nf, 8, 8) on [z_r, z_r']
     road_in = np.concatenate([road_spectra, road_spectra * (2j * np.pi * f)], axis=1)
     factor = 2 * substeps
-    base = _oversampled(np.einsum("fpm,bmf->bpf", h_probe, road_in), n, factor)  # (n f, 8, b)
+    base = _oversampled(h_probe, road_in, n, factor)  # (n f, 8, b)
     liftoff = dampers.tyre_liftoff
-    eps = LIFTOFF_WIDTH * sys.loads
-    forces = np.zeros((8, n_drives))  # phi, then psi
+    # Without lift-off the tyre rows and forces are not needed.
+    used = 15 if liftoff else 11
+    probe = sys.probe[:used].astype(np.float32)
+    inject = sys.inject[:, : used - N_DOF].astype(np.float32)
+    damping, loads = sys.damping.astype(np.float32), sys.loads.astype(np.float32)
+    eps = np.float32(LIFTOFF_WIDTH) * loads
+    forces = np.zeros((used - N_DOF, n_drives), dtype=np.float32)  # phi, then psi
 
-    def acc(e_q: np.ndarray, e_v: np.ndarray, lin: np.ndarray) -> np.ndarray:
-        y = sys.probe_q @ e_q
-        y += sys.probe_v @ e_v
+    def rate(x: np.ndarray, lin: np.ndarray) -> np.ndarray:
+        """x' = [e', e'']."""
+        y = probe @ x
         v = y[7:11]
         v += lin[:4]
-        forces[:4] = dampers.departure(sys.damping, v)
+        forces[:4] = dampers.departure(damping, v)
         if liftoff:
             total = y[11:]
             total += lin[4:]
-            total += sys.loads
+            total += loads
             total /= eps
             # Off the road's last 1e-17 of the load the softplus is the identity.
             if total.min() < 40.0:
                 forces[4:] = (np.logaddexp(0.0, total) - total) * eps
             else:
                 forces[4:] = 0.0
-        out = y[:7]
-        out += sys.inject @ forces
-        return out
+        k = np.empty_like(x)
+        k[:N_DOF] = x[N_DOF:]
+        np.matmul(inject, forces, out=k[N_DOF:])
+        k[N_DOF:] += y[:N_DOF]
+        return k
 
-    h = 1.0 / (fs_hz * substeps)
-    half = 0.5 * h
+    h = np.float32(1.0 / (fs_hz * substeps))
+    half, sixth = np.float32(0.5) * h, h / np.float32(6.0)
     warm = round(warmup_s * fs_hz)
-    e_q = np.zeros((N_DOF, n_drives))
-    e_v = np.zeros((N_DOF, n_drives))
-    q_rec = np.empty((n, N_DOF, n_drives))
-    a_rec = np.empty((n, N_DOF, n_drives))
+    x = np.zeros((2 * N_DOF, n_drives), dtype=np.float32)
+    q_rec = np.empty((n, N_DOF, n_drives), dtype=np.float32)
+    a_rec = np.empty((n, N_DOF, n_drives), dtype=np.float32)
     period = n * factor
     for step in range((warm + n) * substeps):
         i0 = ((step - warm * substeps) * 2) % period
         b0, bh, b1 = base[i0], base[(i0 + 1) % period], base[(i0 + 2) % period]
-        a1 = acc(e_q, e_v, b0)
+        k1 = rate(x, b0)
         sample, within = divmod(step - warm * substeps, substeps)
         if sample >= 0 and within == 0:
-            q_rec[sample], a_rec[sample] = e_q, a1
-        v2 = e_v + half * a1
-        a2 = acc(e_q + half * e_v, v2, bh)
-        v3 = e_v + half * a2
-        a3 = acc(e_q + half * v2, v3, bh)
-        v4 = e_v + h * a3
-        a4 = acc(e_q + h * v3, v4, b1)
-        e_q += (h / 6.0) * (e_v + 2.0 * (v2 + v3) + v4)
-        e_v += (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+            q_rec[sample], a_rec[sample] = x[:N_DOF], k1[N_DOF:]
+        k2 = rate(x + half * k1, bh)
+        k3 = rate(x + half * k2, bh)
+        k4 = rate(x + h * k3, b1)
+        k2 += k3
+        k2 *= 2.0
+        k2 += k1
+        k2 += k4
+        k2 *= sixth
+        x += k2
     groups = {
         "body_acc": lambda: sys.corners @ a_rec,
         "wheel_acc": lambda: a_rec[:, WHEEL_DOFS],

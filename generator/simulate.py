@@ -212,7 +212,9 @@ class Drive:
 
 
 _CHUNK = 32  # drives per vectorised block: bounds memory at 60 s / 200 Hz to ~30 MB
-_NONLINEAR_CHUNK = 128  # drives integrated together: ~300 MB of road at 60 s / 200 Hz
+# Drives integrated together: below a few hundred, numpy's cost per call sets the
+# time-domain path's speed; 512 take ~1.2 GB of road at 60 s / 200 Hz (2.4 GB with lift-off).
+_NONLINEAR_CHUNK = 512
 _DRIVEN_CHUNK = 8  # drives of changing speed together: ~40 MB of road splines each
 
 MAX_DRIVE_SAMPLES = 2**21
