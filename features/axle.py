@@ -44,6 +44,17 @@ Quantities, all from the wheel band's pre-processed signal (4-40 Hz):
     within the half-power bandwidth of its partner's (``2 zeta f`` of about
     5 Hz), so the axle shows one pole between the two, pulled down.
 
+``resonance``
+    Each axle's wheel-hop resonance read from its force's Welch spectrum over
+    :data:`RESONANCE_BAND_HZ` (:func:`resonance`): the spectral centroid, and the
+    frequency and damping ratio of a resonance fitted to the spectrum with a
+    power-law tilt of its own. A loss common to both tyres of an axle, or to all
+    four, leaves the ratios above unchanged and lowers these: on 12 cars of the
+    wide fleet a 25 % loss of all four tyres lowered each axle's centroid by 5.6 %
+    against a scatter of 1.0 % between healthy drives of the same car (the axle's
+    SSI frequency: about 10 %). The centroid follows the road's spectral tilt too
+    (a waviness varying by +-0.3 doubles its scatter); the fitted frequency does
+    not (3-4 %).
 ``bands``
     The three statistics per frequency band (:data:`SPECTRAL_BANDS_HZ`), from the
     Welch cross-spectra of the axle forces. The force a tyre passes depends on
@@ -65,6 +76,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
+from scipy.optimize import least_squares
 from scipy.signal import get_window
 
 from features.preprocess import WHEEL, BodyGeometry, Criteria
@@ -112,6 +124,9 @@ class AxleSummary:
         left tyre passes less force than the right.
     front, rear : Mode or None
         Wheel-hop mode of each axle force (one channel), None if SSI found none.
+    resonance : ndarray, shape (2, 3)
+        Per axle (front, rear) the force spectrum's centroid (Hz) and its fitted
+        resonance frequency (Hz) and damping ratio (-) (:func:`resonance`).
     bands : ndarray, shape (len(SPECTRAL_BANDS_HZ) - 1, 3)
         The same three statistics per band of :data:`SPECTRAL_BANDS_HZ`, from the
         cross-spectra summed over the band (balance in dB, the sides as
@@ -124,6 +139,7 @@ class AxleSummary:
     front: Mode | None
     rear: Mode | None
     bands: np.ndarray
+    resonance: np.ndarray
 
     def to_dict(self) -> dict[str, object]:
         """JSON view: the statistics, each axle's ``f_hz`` and ``zeta`` (null if none), bands."""
@@ -131,6 +147,8 @@ class AxleSummary:
         out: dict[str, object] = dict(zip(STATISTICS, whole, strict=True))
         for name, mode in (("front", self.front), ("rear", self.rear)):
             out[name] = None if mode is None else {"f_hz": mode.f_hz, "zeta": mode.zeta}
+        for name, row in zip(("front", "rear"), self.resonance, strict=True):
+            out[f"{name}_resonance"] = dict(zip(RESONANCE, map(float, row), strict=True))
         out["bands"] = [
             {"f_lo_hz": lo, "f_hi_hz": hi, **dict(zip(STATISTICS, map(float, row), strict=True))}
             for (lo, hi), row in zip(itertools.pairwise(SPECTRAL_BANDS_HZ), self.bands, strict=True)
@@ -140,6 +158,13 @@ class AxleSummary:
 
 STATISTICS = ("balance_db", "front_side", "rear_side")
 """Names of the three statistics, in the order of :attr:`AxleSummary.bands` columns."""
+
+RESONANCE = ("centroid_hz", "psd_f_hz", "psd_zeta")
+"""Names of the resonance values, in the order of :attr:`AxleSummary.resonance` columns."""
+
+RESONANCE_BAND_HZ = (6.0, 25.0)
+"""Band of the axle forces' resonance estimates (Hz): the wheel hops of passenger
+cars (9.7-14.6 Hz in the fleet) with their half-power skirts."""
 
 
 def _statistics(cov: np.ndarray) -> np.ndarray:
@@ -152,6 +177,15 @@ def _statistics(cov: np.ndarray) -> np.ndarray:
             cov[1, 2] / (sd[1] * sd[2]),
         ]
     )
+
+
+def _segment_spectra(forces: np.ndarray, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies (Hz) and the FFTs of the Hann-windowed, half-overlapping segments
+    of :data:`WELCH_SEGMENT_S`, shape (segments, channels, frequencies)."""
+    n = min(forces.shape[0], round(WELCH_SEGMENT_S * fs_hz))
+    segments = sliding_window_view(forces, n, axis=0)[:: max(1, n // 2)]
+    spectra = np.fft.rfft(segments * get_window("hann", n), axis=-1)
+    return np.fft.rfftfreq(n, 1.0 / fs_hz), spectra
 
 
 def band_statistics(forces: np.ndarray, fs_hz: float) -> np.ndarray:
@@ -172,15 +206,77 @@ def band_statistics(forces: np.ndarray, fs_hz: float) -> np.ndarray:
         co-variance, reduced like the whole-band covariance. The statistics are
         ratios, so the spectra need no scaling.
     """
-    n = min(forces.shape[0], round(WELCH_SEGMENT_S * fs_hz))
-    segments = sliding_window_view(forces, n, axis=0)[:: max(1, n // 2)]  # (k, 3, n)
-    spectra = np.fft.rfft(segments * get_window("hann", n), axis=-1)
-    f = np.fft.rfftfreq(n, 1.0 / fs_hz)
+    f, spectra = _segment_spectra(forces, fs_hz)
     out = []
     for lo, hi in itertools.pairwise(SPECTRAL_BANDS_HZ):
         x = spectra[:, :, (f >= lo) & (f < hi)]
         out.append(_statistics(np.einsum("kaf,kbf->ab", x, x.conj()).real))
     return np.array(out)
+
+
+def resonance(forces: np.ndarray, fs_hz: float) -> np.ndarray:
+    """Each axle force's wheel-hop resonance from its Welch spectrum.
+
+    Over :data:`RESONANCE_BAND_HZ`, from the Welch power spectrum ``P`` (Hann
+    segments of :data:`WELCH_SEGMENT_S`, half overlap): the centroid
+    ``sum(f P) / sum(P)``, and ``f0``, ``zeta`` of the least-squares fit of
+    ``log P = c + a log f - log((f0^2 - f^2)^2 + (2 zeta f0 f)^2)``, a resonance
+    under a power law that takes up the road's spectral tilt and the
+    suspension's numerator.
+
+    Parameters
+    ----------
+    forces : ndarray, shape (n, >= 2)
+        Axle forces from :func:`axle_forces` (N); the first two columns are used.
+    fs_hz : float
+        Sample rate (Hz).
+
+    Returns
+    -------
+    ndarray, shape (2, 3)
+        Per axle (front, rear): centroid (Hz), fitted frequency (Hz), fitted
+        damping ratio (-); NaN where the spectrum is empty.
+
+    Examples
+    --------
+    >>> from scipy.signal import lfilter, iirpeak
+    >>> rng = np.random.default_rng(0)
+    >>> b, a = iirpeak(12.0, Q=2.0, fs=200.0)
+    >>> x = lfilter(b, a, rng.standard_normal((60_000, 2)), axis=0)
+    >>> f_hz = resonance(x, 200.0)[:, 1]
+    >>> bool(np.all(np.abs(f_hz / 12.0 - 1) < 0.03))
+    True
+    """
+    f, spectra = _segment_spectra(np.asarray(forces[:, :2], dtype=float), fs_hz)
+    inside = (f >= RESONANCE_BAND_HZ[0]) & (f <= RESONANCE_BAND_HZ[1])
+    f, p = f[inside], np.mean(np.abs(spectra[:, :, inside]) ** 2, axis=0).T  # (nf, 2)
+    log_f, f2 = np.log(f), f**2
+    out = np.full((2, 3), np.nan)
+    for k in range(2):
+        pk = p[:, k]
+        if f.size < 5 or not np.all(np.isfinite(pk)) or not np.all(pk > 0):
+            continue
+        centroid = float(np.sum(f * pk) / np.sum(pk))
+
+        def misfit(x: np.ndarray, pk: np.ndarray = pk) -> np.ndarray:
+            c, a, f0, zeta = x
+            return c + a * log_f - np.log((f0**2 - f2) ** 2 + 4 * zeta**2 * f0**2 * f2) - np.log(pk)
+
+        def jacobian(x: np.ndarray) -> np.ndarray:
+            _, _, f0, zeta = x
+            d = (f0**2 - f2) ** 2 + 4 * zeta**2 * f0**2 * f2
+            d_f0 = 4 * f0 * (f0**2 - f2) + 8 * zeta**2 * f0 * f2
+            d_zeta = 8 * zeta * f0**2 * f2
+            return np.column_stack([np.ones_like(f), log_f, -d_f0 / d, -d_zeta / d])
+
+        start = np.array([0.0, 2.0, centroid, 0.3])
+        start[0] = -np.mean(misfit(start))
+        fit = least_squares(misfit, start, jac=jacobian, method="lm")
+        f0, zeta = fit.x[2], abs(fit.x[3])
+        if fit.success and f[0] <= f0 <= f[-1] and zeta < 1.5:
+            out[k, 1:] = f0, zeta
+        out[k, 0] = centroid
+    return out
 
 
 def axle_forces(y: np.ndarray, geometry: BodyGeometry | None = None) -> np.ndarray:
@@ -237,4 +333,5 @@ def axle_summary(
         front=modes[0],
         rear=modes[1],
         bands=band_statistics(forces, fs_hz),
+        resonance=resonance(forces, fs_hz),
     )

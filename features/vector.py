@@ -19,7 +19,7 @@ name            meaning                                               unit
 named ``<label>.<quantity>`` (``wheel_fl.f_hz``), then five record-level values:
 ``rms_fl ... rms_rr`` (RMS of each detrended channel, m/s^2) and
 ``energy_residual_pct`` (energy in no identified mode, %), then nine axle
-values of the wheel band (:mod:`features.axle`):
+values of the wheel band (:mod:`features.axle`), fifteen in all:
 
 =========================  ==========================================  =====
 ``axle.balance_db``        10 log10 of the front/rear axle-force ratio  dB
@@ -30,6 +30,10 @@ values of the wheel band (:mod:`features.axle`):
                            mode, else 0
 ``front_axle.f_hz``        its frequency                                Hz
 ``front_axle.zeta``        its damping ratio                            -
+``front_axle.centroid_hz`` centroid of the front-axle force spectrum    Hz
+                           over 6-25 Hz
+``front_axle.psd_f_hz``    frequency of the resonance fitted to it      Hz
+``front_axle.psd_zeta``    its damping ratio                            -
 ``rear_axle.*``            the same for the rear axle
 =========================  ==========================================  =====
 
@@ -47,7 +51,9 @@ input. Version ``ssi-modes/2`` appended the axle values and the gains to
 the left-right differences of the body band (:data:`features.preprocess.ROLL`)
 and band signals of the right amplitude at rates that are not a multiple of 10 Hz;
 ``ssi-modes/4`` has the same names, with the roll band skipping its first lags
-(:attr:`features.preprocess.Band.lag_offset_s`).
+(:attr:`features.preprocess.Band.lag_offset_s`); ``ssi-modes/5`` adds each axle's
+resonance read from its force spectrum (``centroid_hz``, ``psd_f_hz``, ``psd_zeta``),
+which a loss common to an axle's or all four tyres moves.
 
 :data:`SCHEMA` (version + names) is stored with every dataset and checkpoint;
 a model refuses features of another schema.
@@ -61,7 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from features.analysis import Analysis, analyse
-from features.axle import SPECTRAL_BANDS_HZ, STATISTICS, AxleSummary
+from features.axle import RESONANCE, SPECTRAL_BANDS_HZ, STATISTICS, AxleSummary
 from features.labels import LABELS
 from features.recording import CHANNELS
 
@@ -71,7 +77,11 @@ AXLE = (
     "axle.balance_db",
     "axle.front_side",
     "axle.rear_side",
-    *(f"{axle}_axle.{q}" for axle in ("front", "rear") for q in ("found", "f_hz", "zeta")),
+    *(
+        f"{axle}_axle.{q}"
+        for axle in ("front", "rear")
+        for q in ("found", "f_hz", "zeta", *RESONANCE)
+    ),
 )
 AXLE_BANDS = tuple(
     f"axle_{lo:g}_{hi:g}hz.{q}"
@@ -103,7 +113,7 @@ class FeatureSchema:
 
 
 SCHEMA = FeatureSchema(
-    version="ssi-modes/4",
+    version="ssi-modes/5",
     names=tuple(f"{label}.{q}" for label in LABELS for q in PER_MODE)
     + RECORD_LEVEL
     + AXLE
@@ -146,6 +156,8 @@ def _axle_values(axle: AxleSummary | None) -> np.ndarray:
     per_axle = [
         [0.0, np.nan, np.nan] if mode is None else [1.0, mode.f_hz, mode.zeta] for mode in modes
     ]
+    fits = np.full((2, len(RESONANCE)), np.nan) if axle is None else axle.resonance
+    per_axle = [np.concatenate([values, fit]) for values, fit in zip(per_axle, fits, strict=True)]
     if axle is None:
         whole, bands = np.full(3, np.nan), np.full(len(AXLE_BANDS), np.nan)
     else:
@@ -171,6 +183,6 @@ def extract_features(acc: np.ndarray, fs_hz: float, method: str = "cov") -> np.n
     >>> drive = simulate_drive(presets.paper(), duration_s=60, noise=0.01, seed=0)
     >>> x = extract_features(drive.acc, 200.0)
     >>> x.shape == (len(SCHEMA.names),), SCHEMA.version
-    (True, 'ssi-modes/4')
+    (True, 'ssi-modes/5')
     """
     return feature_vector(analyse(acc, fs_hz, method=method))

@@ -37,7 +37,7 @@ class TyreFaultCalibratedEnv(gym.Env):
 
     ## Observation space
     ``Box(-1e4, 1e4, ((K + 1) * F,), float32)`` with ``F`` the length of
-    :data:`features.vector.SCHEMA` (98) and ``K = reference_drives``: the test
+    :data:`features.vector.SCHEMA` (104) and ``K = reference_drives``: the test
     drive's feature vector first, then the K reference drives' in drive order
     (``obs.reshape(K + 1, F)``: row 0 the test, rows 1..K the references); modes not
     found are 0 (their ``found`` mask is 0).

@@ -13,7 +13,7 @@ File layout (``.npz``, one array per key):
 ====================  ====================  ===========================================
 key                   shape, dtype          meaning
 ====================  ====================  ===========================================
-features              (N, 98) float64       SSI feature vector, NaN where not found
+features              (N, 104) float64       SSI feature vector, NaN where not found
 raw                   (N, window, 4) f32    body accelerations (m/s^2), ``--store raw``
 label                 (N,) int64            0 none, 1 fl, 2 fr, 3 rl, 4 rr
 wheel                 (N,) str              the same as names

@@ -68,7 +68,7 @@ class TyreFaultEnv(gym.Env):
     ## Observation space
     ``observation="raw"`` (default): ``Box(-100, 100, (window, 4), float32)``, the
     body accelerations (m/s^2) at fl, fr, rl, rr, ``window = duration_s * fs_hz``
-    samples. ``observation="features"``: ``Box(-1e4, 1e4, (98,), float32)``, the
+    samples. ``observation="features"``: ``Box(-1e4, 1e4, (104,), float32)``, the
     SSI feature vector of :data:`features.vector.SCHEMA` with modes not found set
     to 0 (their ``found`` mask is 0).
 
@@ -127,7 +127,7 @@ class TyreFaultEnv(gym.Env):
     >>> env = gym.make("TyreFault-v0", observation="features")
     >>> obs, info = env.reset(seed=0, options={"wheel": "fl", "deflation_pct": 30})
     >>> obs.shape, info["wheel"], info["label"]
-    ((98,), 'fl', 1)
+    ((104,), 'fl', 1)
     >>> obs, reward, terminated, truncated, info = env.step(1)  # declare fl
     >>> reward, terminated, truncated
     (1.0, True, False)

@@ -13,6 +13,7 @@ from features.axle import (
     axle_forces,
     axle_summary,
     band_statistics,
+    resonance,
 )
 from features.gains import relative_gains
 from features.preprocess import BODY, WHEEL, BodyGeometry, band_signal, remove_trend
@@ -82,6 +83,31 @@ def test_axle_modes_track_the_wheel_hop_at_any_speed(speed_kmh):
         rear.append(summary.rear.f_hz)
     assert np.median(front) == pytest.approx(ref["wheel_fl"].f_hz, rel=0.02)
     assert np.median(rear) == pytest.approx(ref["wheel_rl"].f_hz, rel=0.02)
+
+
+def _resonance(params, speed_kmh, seed, road_class="B"):
+    acc = simulate_drive(
+        params, speed_kmh=speed_kmh, road_class=road_class, duration_s=60, noise=0.01, seed=seed
+    ).acc
+    return resonance(axle_forces(band_signal(remove_trend(acc), FS, WHEEL)), FS)
+
+
+def test_axle_resonance_shows_a_loss_common_to_all_four_tyres():
+    # All four tyres 25 % low leave every ratio between the axles unchanged; the
+    # wheel hops fall (the paper car's tyre law: stiffness -18 %, the model's hop
+    # frequencies -8.4 % front, -8.7 % rear). Healthy drives at 40-110 km/h on roads
+    # A-C: centroids within 1.5 % of each other (measured 1.3 %; 1 % scatter on the
+    # wide fleet); the deflated car's lie more than 3 % below on both axles (measured
+    # 6.6 % and 7.1 %), its fitted resonances too (10 %).
+    car = presets.paper()
+    healthy = np.array(
+        [_resonance(car, v, seed, c) for v, seed, c in ((40, 0, "A"), (70, 1, "B"), (110, 2, "C"))]
+    )
+    low = np.array([_resonance(car.replace(deflation_pct=(25.0,) * 4), 70, 3)])
+    centroid, fitted = healthy[..., 0], healthy[..., 1]
+    assert np.all(centroid.max(axis=0) / centroid.min(axis=0) - 1 < 0.015)
+    assert np.all(low[..., 0] / centroid.min(axis=0) - 1 < -0.03)
+    assert np.all(low[..., 1] / fitted.mean(axis=0) - 1 < -0.03)
 
 
 def test_relative_gains_are_recovered_and_divided_out():

@@ -198,13 +198,10 @@ def test_all_four_tyres_3_percent_warmer_is_no_fault(calibrated_car):
     assert warm["low_tyres"] == [] and warm["wheel"] == "none"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a known miss: the diffuse loss of all four tyres is found in about 60 % of the "
-    "validation fleet's drives; on this car the wheel-band SSI frequencies scatter by "
-    "+-10 % between the reference drives, more than a 25 % loss moves them",
-)
 def test_four_tyres_25_low_are_all_named(calibrated_car):
+    # Only the axle forces' spectral resonances see a loss common to all four tyres
+    # (features.axle.resonance); with the SSI frequencies alone (ssi-modes/4) this
+    # car's diffuse loss went unnamed: they scatter by +-10 % between its references.
     diffuse = _low(calibrated_car, 220, 70, 60, (25, 25, 25, 25))
     assert sorted(diffuse["low_tyres"]) == ["fl", "fr", "rl", "rr"]
 

@@ -382,7 +382,7 @@ def test_a_baseline_of_other_features_is_refused(tmp_path):
     ThresholdBaseline().fit(x, y).save(tmp_path / "baseline.json")
     assert ThresholdBaseline.load(tmp_path / "baseline.json").threshold_ is not None
     other = FeatureSchema(version="ssi-modes/0", names=SCHEMA.names[:-1])
-    with pytest.raises(CheckpointError, match="fitted on feature schema ssi-modes/4"):
+    with pytest.raises(CheckpointError, match=f"fitted on feature schema {SCHEMA.version}"):
         ThresholdBaseline.load(tmp_path / "baseline.json", schema=other)
     data = json.loads((tmp_path / "baseline.json").read_text())
     data["feature_schema"]["version"] = "ssi-modes/3"
