@@ -206,7 +206,10 @@ def band_statistics(forces: np.ndarray, fs_hz: float) -> np.ndarray:
         co-variance, reduced like the whole-band covariance. The statistics are
         ratios, so the spectra need no scaling.
     """
-    f, spectra = _segment_spectra(forces, fs_hz)
+    return _band_statistics(*_segment_spectra(forces, fs_hz))
+
+
+def _band_statistics(f: np.ndarray, spectra: np.ndarray) -> np.ndarray:
     out = []
     for lo, hi in itertools.pairwise(SPECTRAL_BANDS_HZ):
         x = spectra[:, :, (f >= lo) & (f < hi)]
@@ -247,9 +250,13 @@ def resonance(forces: np.ndarray, fs_hz: float) -> np.ndarray:
     >>> bool(np.all(np.abs(f_hz / 12.0 - 1) < 0.03))
     True
     """
-    f, spectra = _segment_spectra(np.asarray(forces[:, :2], dtype=float), fs_hz)
+    return _resonance(*_segment_spectra(np.asarray(forces[:, :2], dtype=float), fs_hz))
+
+
+def _resonance(f: np.ndarray, spectra: np.ndarray) -> np.ndarray:
+    """:func:`resonance` of segment spectra whose first two channels are the axles."""
     inside = (f >= RESONANCE_BAND_HZ[0]) & (f <= RESONANCE_BAND_HZ[1])
-    f, p = f[inside], np.mean(np.abs(spectra[:, :, inside]) ** 2, axis=0).T  # (nf, 2)
+    f, p = f[inside], np.mean(np.abs(spectra[:, :2, inside]) ** 2, axis=0).T  # (nf, 2)
     log_f, f2 = np.log(f), f**2
     out = np.full((2, 3), np.nan)
     for k in range(2):
@@ -320,6 +327,7 @@ def axle_summary(
     AxleSummary
     """
     forces = axle_forces(y, geometry)
+    f, spectra = _segment_spectra(forces, fs_hz)
     balance, front_side, rear_side = _statistics(np.cov(forces, rowvar=False))
     modes = []
     for k in (0, 1):
@@ -332,6 +340,6 @@ def axle_summary(
         rear_side=float(rear_side),
         front=modes[0],
         rear=modes[1],
-        bands=band_statistics(forces, fs_hz),
-        resonance=resonance(forces, fs_hz),
+        bands=_band_statistics(f, spectra),
+        resonance=_resonance(f, spectra),
     )
