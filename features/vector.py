@@ -153,11 +153,13 @@ def _axle_values(axle: AxleSummary | None) -> np.ndarray:
     """The :data:`AXLE` and :data:`AXLE_BANDS` values; without an axle summary NaN,
     with the axle modes' ``found`` masks 0."""
     modes = (None, None) if axle is None else (axle.front, axle.rear)
-    per_axle = [
-        [0.0, np.nan, np.nan] if mode is None else [1.0, mode.f_hz, mode.zeta] for mode in modes
-    ]
     fits = np.full((2, len(RESONANCE)), np.nan) if axle is None else axle.resonance
-    per_axle = [np.concatenate([values, fit]) for values, fit in zip(per_axle, fits, strict=True)]
+    per_axle = [
+        np.concatenate(
+            [[0.0, np.nan, np.nan] if mode is None else [1.0, mode.f_hz, mode.zeta], fit]
+        )
+        for mode, fit in zip(modes, fits, strict=True)
+    ]
     if axle is None:
         whole, bands = np.full(3, np.nan), np.full(len(AXLE_BANDS), np.nan)
     else:

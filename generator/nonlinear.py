@@ -41,8 +41,8 @@ drives of a block step together, with the classical fourth-order Runge-Kutta
 method at :data:`SUBSTEPS` steps per sample, the linear car's damper rates and
 tyre forces taken exactly at every stage from an inverse FFT at twice that rate.
 The departure is stepped in single precision: it is a fraction of each output, so
-its rounding stays far below the integration error, and float32 halves the
-cost of the two ``tanh`` per damper and stage that dominate the step.
+its rounding stays far below the integration error, and float32 cuts the two
+``tanh`` per damper and stage that dominate the step to a sixth of their cost.
 The departure starts from zero (the linear car's steady state) ``warmup_s`` before
 the record, on the end of the periodic road, so that the record begins in the
 road's steady state as a spectral drive does. For a linear car it is zero and
@@ -153,9 +153,7 @@ class DamperSpec:
             out = np.multiply(v, 1.0 / self.transition_mps)
             np.tanh(out, out=out)
             out *= (self.rebound_ratio - 1.0) / (self.rebound_ratio + 1.0)
-            g += v
-            out *= g
-            g -= v
+            out *= g + v
             out += g
         else:
             out = g
@@ -316,7 +314,7 @@ def correction(
     base = _oversampled(h_probe, road_in, n, factor)  # (n f, 8, b)
     liftoff = dampers.tyre_liftoff
     # Without lift-off the tyre rows and forces are not needed.
-    used = 15 if liftoff else 11
+    used = N_DOF + (8 if liftoff else 4)
     probe = sys.probe[:used].astype(np.float32)
     inject = sys.inject[:, : used - N_DOF].astype(np.float32)
     damping, loads = sys.damping.astype(np.float32), sys.loads.astype(np.float32)
