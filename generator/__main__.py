@@ -158,7 +158,8 @@ def _parser() -> ArgumentParser:
         "--realistic-effects",
         action="store_true",
         help="with --reference-drives: randomise nonlinear dampers, the sensors' noise floor, "
-        "drift, ADC and positions, the road coherence and changing speed "
+        "drift, ADC and positions, the road coherence, changing speed and a wider road "
+        "waviness "
         "(generator.calibration.REALISTIC_EFFECTS)",
     )
     data.add_argument("--backend", choices=("local", "dask"), default="local")

@@ -71,6 +71,12 @@ from generator.simulate import SensorSpec, simulate_drives
 
 LOW_PCT = 10.0
 """A tyre is low from this pressure loss against the reset on (%)."""
+HEALTHY_PCT = 5.0
+"""A drive is healthy while every tyre's loss against the reset is below this (%).
+A healthy tyre of the default fleet moves by at most 4 % (a 3 % temperature shift
+and 1 % of its own), a leak of 10 % or more ends at least 6.4 % below the reset; a
+tyre between this and :data:`LOW_PCT` is *marginal*: neither healthy nor low, so a
+diagnosis is neither required nor forbidden to name it."""
 
 
 CARS_PER_SHARD = 8
@@ -131,6 +137,13 @@ class FleetRanges:
         How much the speed changes within a drive (km/h, negative: braking), drawn
         per drive: from the drive's speed to that plus the change, linearly, at
         least 5 km/h (:mod:`generator.driven`).
+    waviness : (float, float)
+        The road's waviness ``w`` (:attr:`generator.road.RoadSpec.waviness`), drawn
+        per drive: reference and test drives of one car on roads of other spectral
+        tilts. ISO 8608's 2 +- 0.3 by default (an assumed spread, not a survey's): a
+        model trained on roads of waviness 2 alone raised 5.8 % false alarms on such
+        roads (``docs/calibration.md``); ``(2.0, 2.0)`` is the fleet before roads
+        varied, bit for bit.
     time_domain_dampers : bool
         Integrate nonlinear dampers in time (:func:`generator.nonlinear.correction`)
         instead of taking the equivalent-linear car: exact, about 100 times slower.
@@ -163,13 +176,22 @@ class FleetRanges:
     sensor_inboard_m: tuple[float, float] = (0.0, 0.0)
     coherence_models: tuple[str, ...] = ("ammon",)
     speed_change_kmh: tuple[float, float] = (0.0, 0.0)
+    waviness: tuple[float, float] = (1.7, 2.3)
     time_domain_dampers: bool = False
 
     def __post_init__(self) -> None:
         for model in self.coherence_models or ("",):
             RoadSpec(coherence_model=model)
+        for w in self.waviness:
+            RoadSpec(waviness=w)
         spans = ("rebound_ratio", "knee_mps", "blowoff_slope", "noise_mps2", "drift_mps2")
-        for name in (*spans, "sensor_forward_m", "sensor_inboard_m", "speed_change_kmh"):
+        for name in (
+            *spans,
+            "sensor_forward_m",
+            "sensor_inboard_m",
+            "speed_change_kmh",
+            "waviness",
+        ):
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ParameterError(f"{name} must satisfy low <= high, got {(lo, hi)}")
@@ -211,13 +233,15 @@ REALISTIC_EFFECTS: dict[str, dict[str, Any]] = {
     "sensor positions": {"sensor_forward_m": (-0.15, 0.15), "sensor_inboard_m": (0.1, 0.4)},
     "road coherence": {"coherence_models": ("exponential",)},
     "changing speed": {"speed_change_kmh": (-40.0, 40.0)},
+    "wider road waviness": {"waviness": (1.5, 2.5)},
 }
 """Plausible ranges of the realistic effects, by name, as :class:`FleetRanges` fields:
 dampers with rebound ratio 1-2 and a blow-off knee at 0.1-0.3 m/s (slope 0.3-0.6
 above it); a MEMS sensor's noise floor (50-300 ug/sqrt(Hz) over 100 Hz) and 1/f
 drift; a 12-bit ADC over +-2 g; sensors 0.1-0.4 m inboard of the wheels and up to
 0.15 m before or behind them, the diagnosis not told; the exponential left/right
-road coherence; the speed changing by up to 40 km/h within a drive."""
+road coherence; the speed changing by up to 40 km/h within a drive; roads whose
+waviness lies within +-0.5 of ISO 8608's 2 (the default fleet's: +-0.3)."""
 
 
 def realistic_fleet(**changes: Any) -> FleetRanges:
@@ -285,6 +309,7 @@ class Drive:
     drift_mps2: float = 0.0
     coherence_model: str = "ammon"
     speed_change_kmh: float = 0.0
+    waviness: float = 2.0
 
 
 def _uniform(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
@@ -304,6 +329,7 @@ def _drive(rng: np.random.Generator, r: FleetRanges, tyres: tuple[float, ...]) -
         drift_mps2=_uniform(rng, r.drift_mps2),
         coherence_model=_choice(rng, r.coherence_models),
         speed_change_kmh=_uniform(rng, r.speed_change_kmh),
+        waviness=_uniform(rng, r.waviness),
     )
 
 
@@ -411,6 +437,7 @@ class CalibratedCar:
             speed_kmh=drive.speed_kmh,
             coherence_model=drive.coherence_model,
             speed_profile_kmh=profile,
+            waviness=drive.waviness,
         )
         dampers = None
         if r.time_domain_dampers:

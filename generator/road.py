@@ -1,8 +1,9 @@
 """Random road profiles after ISO 8608, seen by the four tyres of a moving car.
 
 The displacement PSD of ISO 8608 is ``G_d(n) = G_d(n0) (n / n0)^-w`` with the
-reference spatial frequency ``n0 = 0.1`` cycles/m and waviness ``w = 2``; the
-class is set by ``G_d(n0)`` (geometric class means, ``shared/reference/facts.md``).
+reference spatial frequency ``n0 = 0.1`` cycles/m and waviness ``w = 2`` (by
+default; :attr:`RoadSpec.waviness`); the class is set by ``G_d(n0)`` (geometric
+class means, ``shared/reference/facts.md``).
 The profile holds spatial frequencies 0.01-10 cycles/m (tyre enveloping removes
 shorter waves) and, in time, below the Nyquist frequency of the simulation.
 
@@ -140,6 +141,10 @@ class RoadSpec:
         instants from its start to its end, linear in between (acceleration and
         braking); empty (the default): ``speed_kmh`` throughout. Such drives take
         the time-domain path of :mod:`generator.driven`.
+    waviness : float
+        Exponent ``w`` of the displacement PSD (-): ISO 8608's 2 by default. Real
+        roads scatter around it; a larger ``w`` tilts the road's power towards long
+        waves, about the reference spatial frequency ``n0``, which keeps the class.
     """
 
     road_class: str = "B"
@@ -149,6 +154,7 @@ class RoadSpec:
     coherence_model: str = "ammon"
     events: tuple[RoadEvent, ...] = ()
     speed_profile_kmh: tuple[float, ...] = ()
+    waviness: float = 2.0
 
     def __post_init__(self) -> None:
         profile = tuple(float(v) for v in self.speed_profile_kmh)
@@ -170,6 +176,8 @@ class RoadSpec:
         lo, hi = self.band_cycles_per_m
         if not 0 < lo < hi:
             raise ParameterError(f"band_cycles_per_m must satisfy 0 < lo < hi, got {(lo, hi)}")
+        if not (np.isfinite(self.waviness) and 0 < self.waviness <= 5):
+            raise ParameterError(f"waviness must lie in (0, 5], got {self.waviness}")
         if not self.coherence_cycles > 0:  # NaN too; inf is fully coherent tracks
             raise ParameterError(f"coherence_cycles must be positive, got {self.coherence_cycles}")
         if self.coherence_model not in COHERENCE_MODELS:
@@ -193,7 +201,10 @@ class RoadSpec:
         n = np.asarray(n_cycles_per_m, dtype=float)
         lo, hi = self.band_cycles_per_m
         inside = (n >= lo * (1 - BAND_EDGE_RTOL)) & (n <= hi * (1 + BAND_EDGE_RTOL))
-        gd = ISO8608_GD_N0_M3[self.road_class] * (np.where(inside, n, 1.0) / N0_CYCLES_PER_M) ** -2
+        gd = (
+            ISO8608_GD_N0_M3[self.road_class]
+            * (np.where(inside, n, 1.0) / N0_CYCLES_PER_M) ** -self.waviness
+        )
         return np.where(inside, gd, 0.0)
 
     def coherence(self, n_cycles_per_m: np.ndarray, track_m: float) -> np.ndarray:

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from sklearn.metrics import confusion_matrix, f1_score
 
+from generator.calibration import HEALTHY_PCT, LOW_PCT
 from generator.scenario import FAULT_CLASSES
 
 DEFLATION_BINS = ((10.0, 20.0), (20.0, 30.0), (30.0, 40.0), (40.0, 50.0))
@@ -221,7 +222,8 @@ def tyre_scores(
     loss_pct: np.ndarray,
     low_pred: np.ndarray,
     loss_pred: np.ndarray | None = None,
-    low_pct: float = 10.0,
+    low_pct: float = LOW_PCT,
+    healthy_pct: float = HEALTHY_PCT,
 ) -> dict[str, Any]:
     """Per-tyre scores of a diagnosis that may name one to four low tyres.
 
@@ -235,24 +237,34 @@ def tyre_scores(
         The estimated losses (%), for the per-tyre MAE.
     low_pct : float
         A tyre is truly low from this loss on (%).
+    healthy_pct : float
+        A tyre is healthy below this loss (%); between the two it is *marginal*
+        (:data:`generator.calibration.HEALTHY_PCT`): naming it is neither a hit nor
+        an error, and a drive whose worst tyre is marginal is neither healthy nor
+        faulty.
 
     Returns
     -------
     dict
-        ``n``, ``healthy``, ``false_alarm_rate`` (healthy drives with any tyre judged
-        low); one low tyre: ``one_tyre`` per loss bin (``10-20``, ``20-30``, ``30+``)
-        with ``n``, ``detected`` (any alarm) and ``right_tyre`` (exactly that tyre
-        judged low); ``multi_exact_set`` (two to four low tyres: exactly the low set
-        named) and its ``n``; ``diffuse_detected`` (all four low by 20 % or more: any
-        alarm) and its ``n``; ``loss_mae_pp`` over every tyre of every drive.
+        ``n``, ``healthy`` (drives with every tyre healthy), ``false_alarm_rate``
+        (healthy drives with any tyre judged low); ``marginal`` and
+        ``marginal_alarm_rate`` (drives whose worst tyre is marginal, and the share
+        that alarm: not scored); one low tyre: ``one_tyre`` per loss bin (``10-20``,
+        ``20-30``, ``30+``) with ``n``, ``detected`` (any alarm) and ``right_tyre``
+        (that tyre judged low and no other but marginal ones); ``multi_exact_set``
+        (two to four low tyres: the low set named, marginal tyres either way) and its
+        ``n``; ``diffuse_detected`` (all four low by 20 % or more: any alarm) and its
+        ``n``; ``loss_mae_pp`` over every tyre of every drive.
     """
     loss = np.asarray(loss_pct, dtype=np.float64)
     truth = loss >= low_pct
+    marginal = (loss >= healthy_pct) & ~truth
     low_pred = np.asarray(low_pred, dtype=bool)
     count = truth.sum(axis=1)
     alarm = low_pred.any(axis=1)
-    exact = (low_pred == truth).all(axis=1)
-    healthy = count == 0
+    exact = ((low_pred == truth) | marginal).all(axis=1)
+    healthy = (loss < healthy_pct).all(axis=1)
+    marginal_drive = (count == 0) & ~healthy
 
     def rate(mask: np.ndarray, hit: np.ndarray) -> float | None:
         return float(hit[mask].mean()) if mask.any() else None
@@ -269,6 +281,8 @@ def tyre_scores(
         "n": len(loss),
         "healthy": int(healthy.sum()),
         "false_alarm_rate": rate(healthy, alarm),
+        "marginal": int(marginal_drive.sum()),
+        "marginal_alarm_rate": rate(marginal_drive, alarm),
         "one_tyre": bins,
         "multi_n": int(multi.sum()),
         "multi_exact_set": rate(multi, exact),
@@ -291,7 +305,10 @@ def right_tyre_rate(scores: dict[str, Any], bins: tuple[str, ...] = ("20-30", "3
 
 def tyre_table(named: dict[str, dict[str, Any]]) -> str:
     """Side-by-side text table of :func:`tyre_scores` results."""
-    rows = [("false alarms (healthy)", lambda s: _pct(s["false_alarm_rate"]))]
+    rows = [
+        ("false alarms (healthy)", lambda s: _pct(s["false_alarm_rate"])),
+        ("alarms, a tyre 5-10 % low", lambda s: _pct(s.get("marginal_alarm_rate"))),
+    ]
     for b in ("10-20", "20-30", "30+"):
         rows.append(
             (

@@ -238,6 +238,23 @@ def test_references_of_another_car_give_the_warning(reduced_run):
     assert np.mean(np.array(other) > FAR_FROM_REFERENCES) >= 0.7
 
 
+def test_a_tyre_between_healthy_and_low_is_neither_a_false_alarm_nor_a_miss():
+    # Losses (%): a healthy drive, a marginal one (a tyre 8 % down, below LOW_PCT), one
+    # tyre 15 % low beside a marginal one, and two tyres 25 % low. Every drive names fl.
+    loss = np.array([[3.0, 0, 0, -2], [8.0, 0, 0, 0], [15.0, 8.0, 0, 0], [0, 25.0, 25.0, 0]])
+    named = np.zeros((4, 4), dtype=bool)
+    named[:, 0] = True
+    named[2, 1] = True  # the marginal fr named too: no error
+    named[3, 1:3] = True  # fl named beside the low set: an error
+    s = tyre_scores(loss, named)
+    assert (s["healthy"], s["false_alarm_rate"]) == (1, 1.0)
+    assert (s["marginal"], s["marginal_alarm_rate"]) == (1, 1.0)
+    assert s["one_tyre"]["10-20"] == {"n": 1, "detected": 1.0, "right_tyre": 1.0}
+    assert (s["multi_n"], s["multi_exact_set"]) == (1, 0.0)
+    named[0, 0] = False
+    assert tyre_scores(loss, named)["false_alarm_rate"] == 0.0
+
+
 def test_calibration_takes_out_what_the_fleet_scatter_hides(reduced_run):
     # On cars never seen in training (seed 7100: no training seed), the calibrated model
     # raises far fewer false alarms than the uncalibrated one on the same drives, and

@@ -269,6 +269,22 @@ def test_road_classes_are_the_iso_8608_geometric_means():
         np.testing.assert_allclose(psd, gd * 1e-6 * np.array([4.0, 1.0, 0.25, 0.01]), rtol=1e-12)
 
 
+def test_waviness_tilts_the_road_about_n0_and_its_default_is_todays_road():
+    # ISO 8608: G_d(n) = G_d(n0) (n / n0)^-w. With w = 2.5 the PSD at 0.1 cycles/m is
+    # the class's and a decade above it is 10^-2.5 of that (exactly, bar rounding).
+    road = RoadSpec(road_class="C", waviness=2.5)
+    psd = road.displacement_psd(np.array([0.1, 1.0, 0.01]))
+    np.testing.assert_allclose(psd, 256e-6 * np.array([1.0, 10**-2.5, 10**2.5]), rtol=1e-12)
+    # The default drive is bit for bit the drive of a road without the field set.
+    kw = {"duration_s": 5.0, "seed": 3}
+    plain = simulate_drives(presets.paper(), 1, road=RoadSpec(road_class="C"), **kw)[0].acc
+    same = simulate_drives(presets.paper(), 1, road=RoadSpec("C", waviness=2.0), **kw)[0].acc
+    tilted = simulate_drives(presets.paper(), 1, road=RoadSpec("C", waviness=2.3), **kw)[0].acc
+    assert np.array_equal(plain, same) and not np.allclose(plain, tilted)
+    with pytest.raises(ParameterError, match="waviness"):
+        RoadSpec(waviness=0.0)
+
+
 @pytest.mark.parametrize(
     ("model", "law"), [("ammon", lambda x: 1 / (1 + x**2)), ("exponential", lambda x: 0.5**x)]
 )
