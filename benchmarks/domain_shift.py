@@ -14,7 +14,10 @@ other cars with each effect switched on alone and all together:
 - ``12-bit ADC``: +-2 g range in 4096 steps (9.6e-3 m/s^2), clipping at 2 g;
 - ``sensor positions``: each sensor 0.1-0.4 m inboard of its wheel and up to
   0.15 m before or behind it, per car, and the diagnosis not told;
-- ``road coherence``: the exponential left/right coherence instead of Ammon's.
+- ``road coherence``: the exponential left/right coherence instead of Ammon's;
+- ``changing speed``: the speed changing by up to 40 km/h within a drive;
+- ``wider road waviness``: each drive's road waviness within 2 +- 0.5 (the plain
+  fleet's: 2 +- 0.3).
 
     python benchmarks/domain_shift.py [--train-cars 600] [--test-cars 150]
 
