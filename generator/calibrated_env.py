@@ -65,7 +65,9 @@ class TyreFaultCalibratedEnv(gym.Env):
 
     ## Version History
     * v1: The calibrated diagnosis (``TyreFault-v1``): a car of the wide fleet with
-      its reference drives; any of the 15 combinations of low tyres.
+      its reference drives; any of the 15 combinations of low tyres; each drive's
+      road of its own waviness (``FleetRanges.waviness``, from 2026-12-24, before
+      the issue that asks for v1 is closed).
     * v0: The uncalibrated diagnosis of one faulty tyre (``TyreFault-v0``,
       :class:`~generator.env.TyreFaultEnv`).
     """
@@ -198,7 +200,8 @@ class TyreFaultCalibratedOnlineEnv(TyreFaultCalibratedEnv):
 
     ## Version History
     * v1: The calibrated online monitor (``TyreFaultOnline-v1``): a car of the wide
-      fleet, its calibration phase of reference drives, then possibly a leak.
+      fleet, its calibration phase of reference drives, then possibly a leak; each
+      trip's road of its own waviness (from 2026-12-24, as ``TyreFault-v1``).
     * v0: One car family, uncalibrated (``TyreFaultOnline-v0``,
       :class:`~generator.env.TyreFaultOnlineEnv`).
     """
