@@ -65,13 +65,12 @@ from models.baseline import MIN_HEALTHY_TRAIN, ThresholdBaseline
 from models.calibrated import (
     CalibratedBaseline,
     CalibratedTyreModel,
-    healthy_drives,
     save_calibrated,
 )
 from models.checkpoint import save_checkpoint
 from models.classifier import TyreFaultClassifier
 from models.config import SPLIT_SEEDS, TrainConfig, default_ranges, run_record
-from models.metrics import scores, table, tyre_scores, tyre_table
+from models.metrics import healthy_drives, scores, table, tyre_scores, tyre_table
 
 FLEET = FleetRanges()
 """The calibrated model's fleet: every vehicle class, its default randomisation."""

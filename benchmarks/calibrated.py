@@ -40,11 +40,10 @@ from generator.calibration import CalibratedConfig, cached_calibrated
 from models.calibrated import (
     CalibratedBaseline,
     CalibratedTyreModel,
-    healthy_drives,
     reference_stats,
 )
 from models.checkpoint import load_checkpoint
-from models.metrics import alarm_threshold, right_tyre_rate, tyre_scores
+from models.metrics import alarm_threshold, healthy_drives, right_tyre_rate, tyre_scores
 from models.scorecard import uncalibrated_per_tyre
 
 PROG = "benchmarks/calibrated.py"

@@ -44,9 +44,9 @@ from generator.calibration import (
     FleetRanges,
     cached_calibrated,
 )
-from models.calibrated import CalibratedTyreModel, healthy_drives
+from models.calibrated import CalibratedTyreModel
 from models.config import SPLIT_SEEDS
-from models.metrics import tyre_scores
+from models.metrics import healthy_drives, tyre_scores
 
 PROG = "benchmarks/domain_shift.py"
 EFFECTS = REALISTIC_EFFECTS

@@ -35,10 +35,10 @@ from torch import nn
 
 from common.io import atomic_write_bytes
 from features.vector import SCHEMA, FeatureSchema
-from generator.calibration import HEALTHY_PCT, LOW_PCT
+from generator.calibration import LOW_PCT
 from generator.params import CORNERS
 from models.checkpoint import CheckpointError, read_checkpoint
-from models.metrics import alarm_threshold
+from models.metrics import alarm_threshold, healthy_drives
 
 FORMAT = "tyre-ssi-calibrated/1"
 """Format tag of a calibrated model's checkpoint."""
@@ -60,13 +60,6 @@ def reference_stats(references: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean = total / count
         var = np.where(found, (r - mean[:, None, :]) ** 2, 0.0).sum(axis=1) / count
     return mean, np.sqrt(var)
-
-
-def healthy_drives(loss_pct: np.ndarray) -> np.ndarray:
-    """Rows of tyre losses (N, 4, %) with every tyre healthy (below
-    :data:`~generator.calibration.HEALTHY_PCT`), as a mask: the drives that set an
-    alarm threshold, which a tyre leaking to just below :data:`LOW_PCT` must not."""
-    return (np.asarray(loss_pct) < HEALTHY_PCT).all(axis=1)
 
 
 def _nan_to_zero(a: np.ndarray) -> np.ndarray:

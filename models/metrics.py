@@ -218,6 +218,13 @@ def _bin(b: dict[str, Any]) -> str:
     return f"{100 * b['detection_rate']:.0f} / {100 * b['localisation_accuracy']:.0f} %"
 
 
+def healthy_drives(loss_pct: np.ndarray, healthy_pct: float = HEALTHY_PCT) -> np.ndarray:
+    """Rows of tyre losses (N, 4, %) with every tyre healthy (below ``healthy_pct``,
+    :data:`~generator.calibration.HEALTHY_PCT`), as a mask: the drives that set an
+    alarm threshold, which a tyre leaking to just below :data:`LOW_PCT` must not."""
+    return (np.asarray(loss_pct) < healthy_pct).all(axis=1)
+
+
 def tyre_scores(
     loss_pct: np.ndarray,
     low_pred: np.ndarray,
@@ -263,7 +270,7 @@ def tyre_scores(
     count = truth.sum(axis=1)
     alarm = low_pred.any(axis=1)
     exact = ((low_pred == truth) | marginal).all(axis=1)
-    healthy = (loss < healthy_pct).all(axis=1)
+    healthy = healthy_drives(loss, healthy_pct)
     marginal_drive = (count == 0) & ~healthy
 
     def rate(mask: np.ndarray, hit: np.ndarray) -> float | None:
@@ -307,7 +314,7 @@ def tyre_table(named: dict[str, dict[str, Any]]) -> str:
     """Side-by-side text table of :func:`tyre_scores` results."""
     rows = [
         ("false alarms (healthy)", lambda s: _pct(s["false_alarm_rate"])),
-        ("alarms, a tyre 5-10 % low", lambda s: _pct(s.get("marginal_alarm_rate"))),
+        ("alarms, a tyre 5-10 % low", lambda s: _pct(s["marginal_alarm_rate"])),
     ]
     for b in ("10-20", "20-30", "30+"):
         rows.append(

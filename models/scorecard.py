@@ -20,9 +20,15 @@ import numpy as np
 from features.vector import SCHEMA, extract_features
 from generator.dataset import Dataset, DatasetConfig, cached, episode_seeds
 from generator.env import TyreFaultEnv
-from models.calibrated import healthy_drives, reference_stats
+from models.calibrated import reference_stats
 from models.config import SPLIT_SEEDS, UNSEEN_CARS, TrainedSetup, default_ranges
-from models.metrics import operating_points, right_tyre_rate, scores, tyre_scores
+from models.metrics import (
+    healthy_drives,
+    operating_points,
+    right_tyre_rate,
+    scores,
+    tyre_scores,
+)
 from models.plots import plot_confusion, plot_deflation, plot_detection
 
 HARD_EPISODES = 500
