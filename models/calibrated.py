@@ -298,8 +298,18 @@ class CalibratedTyreModel(BaseEstimator):
         return 1.0 / (1.0 + np.exp(-self._outputs(X, R)[0]))
 
     def predict_low(self, X: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """Each tyre judged low (N, 4) bool: its logit above the alarm threshold."""
-        return self._outputs(X, R)[0] > self.threshold_
+        """Each tyre judged low (N, 4) bool: its logit above the alarm threshold, or,
+        once a tyre of the drive is, its estimated loss at least ``LOW_PCT``.
+
+        The threshold is set for the drive's false alarms, so it holds the first tyre
+        to a high standard; the others of a drive that alarms are named as their
+        estimated loss says, so that ``low_tyres`` and ``deflations_pct`` agree
+        (``docs/calibration.md``: more exact sets of 2-4 low tyres, a few one-tyre
+        losses named with a second tyre).
+        """
+        logits, loss = self._outputs(X, R)
+        first = logits > self.threshold_
+        return first | (first.any(axis=1, keepdims=True) & (loss >= LOW_PCT))
 
     def predict_loss(self, X: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Each tyre's estimated loss against the reset (N, 4, %; negative when above)."""

@@ -25,7 +25,7 @@ from generator.params import ParameterError
 from generator.road import RoadEvent, RoadSpec
 from generator.scenario import with_payload
 from generator.simulate import SensorSpec
-from models.calibrated import load_calibrated
+from models.calibrated import CalibratedTyreModel, load_calibrated
 from models.checkpoint import load_checkpoint
 from models.diagnosis import (
     FAR_FROM_REFERENCES,
@@ -236,6 +236,23 @@ def test_references_of_another_car_give_the_warning(reduced_run):
     assert all(car[(i + 4) % len(x)] != car[i] for i in range(len(x)))
     assert np.mean(np.array(own) > FAR_FROM_REFERENCES) <= 0.05
     assert np.mean(np.array(other) > FAR_FROM_REFERENCES) >= 0.7
+
+
+def test_once_a_drive_alarms_its_other_tyres_are_named_by_their_estimated_loss(monkeypatch):
+    model = CalibratedTyreModel()
+    model.threshold_ = 2.0
+    logits = np.array([[3.0, -2.0, -2.0, -2.0], [1.9, 1.0, -1.0, -3.0], [2.5, 2.1, 0.0, 0.0]])
+    loss = np.array([[25.0, 12.0, 9.9, 0.0], [30.0, 30.0, 0.0, 0.0], [11.0, 3.0, 0.0, 0.0]])
+    monkeypatch.setattr(model, "_outputs", lambda x, r: (logits, loss))
+    low = model.predict_low(None, None)
+    # The first drive alarms: fl by its logit, fr by its 12 % loss, rl (9.9 %) is not
+    # low. The second does not alarm, whatever its losses say. In the third, fr's
+    # logit names it though its loss reads 3 %.
+    assert low.tolist() == [
+        [True, True, False, False],
+        [False, False, False, False],
+        [True, True, False, False],
+    ]
 
 
 def test_a_tyre_between_healthy_and_low_is_neither_a_false_alarm_nor_a_miss():
