@@ -73,10 +73,12 @@ def cli():
 
 REDUCED = (
     *("--train-episodes", "1500", "--val-episodes", "300", "--calibration-episodes", "500"),
-    *("--calibrated-cars", "800", "--calibrated-val-cars", "100"),
+    *("--calibrated-cars", "600", "--calibrated-val-cars", "100"),
     *("--calibrated-healthy-cars", "80"),
 )
-"""train.py's options for the tests' shared run: about a fifth of the default drives."""
+"""train.py's options for the tests' shared run: a fifth of the uncalibrated model's
+default drives; the calibrated model's 600 training cars, as by default, with smaller
+validation and healthy-only fleets."""
 
 
 @pytest.fixture(scope="session")
